@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from ._base import StrictModel
 
@@ -12,7 +12,8 @@ from ._base import StrictModel
 class QualityConfig(StrictModel):
     """Channel screening (Pollonini et al. 2014 SCI; mne-nirs PSP)."""
 
-    sci_threshold: float = Field(0.5, ge=0.0, le=1.0)
+    sci_threshold: float = Field(0.5, ge=-1.0, le=1.0)
+    short_distance_mm: float = Field(15.0, gt=0.0)  # pairs closer than this are short channels
     psp_threshold: float = Field(0.1, ge=0.0)
     psp_window_s: float = Field(10.0, gt=0.0)
     exclude_on_psp: bool = False  # the paper screens on SCI only
@@ -42,6 +43,12 @@ class MbllConfig(StrictModel):
     dpf: Literal["fixed", "age"] = "fixed"
     ppf: float = Field(6.0, gt=0.0)
     age_years: float | None = Field(None, gt=0.0)
+
+    @model_validator(mode="after")
+    def _age_given_for_age_dpf(self) -> MbllConfig:
+        if self.dpf == "age" and self.age_years is None:
+            raise ValueError("dpf = 'age' needs age_years")
+        return self
 
 
 class PreprocessConfig(StrictModel):

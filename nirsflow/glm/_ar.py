@@ -1,0 +1,198 @@
+"""AR(p) noise models: fitting with BIC order selection, causal whitening, and
+the AR(p) pre-whitened least-squares solver.
+
+AR fit (as the NIRS toolbox's ``nirs.math.ar_fit``, Barker et al. 2013):
+e(t) = a₀ + Σ_{l=1..p} a_l e(t − l) + u(t), fitted by least squares on the
+forward and the time-reversed series stacked (rows t = P..n−1 of both, so
+every order is fitted on the same 2(n − P) rows), order p = 0..P chosen by the
+global BIC minimum, BIC(p) = N log(RSS_p / N) + (p + 1) log N, N = 2(n − P).
+
+All orders come from one Cholesky factor per channel: with A = [1, e(t−1) ..
+e(t−P), e(t)] and AᵀA = LLᵀ, RSS_p = Σ_{i ≥ p+1} L[P+1, i]². The Gram AᵀA
+itself is built from windowed sums of the lag products e(s)·e(s+d), in
+O(n·P) per channel, never forming the 2(n − P) × (P + 2) lag matrix.
+
+Whitening: f = [1, −a₁ … −a_p] applied causally to y and to every column of
+X, with the samples before the first taken equal to the first (the toolbox's
+``myFilter``, which avoids a start-up transient).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solve_triangular
+
+from ._ols import SolverResult, fit_ols
+
+_BLOCK = 2048  # time samples per block when whitening a shared design
+
+
+def _lag_gram(e: np.ndarray, pmax: int) -> np.ndarray:
+    """AᵀA of the stacked forward/backward lag matrix, shape (m, P+2, P+2).
+
+    Column order: constant, lags 1..P, lag 0 (the target).
+    """
+    m, n = e.shape
+    P = pmax
+    rows = n - P
+    glag = np.empty((m, P + 1, P + 1))  # lag i x lag j sums, forward + backward
+    for d in range(P + 1):
+        prod = e[:, : n - d] * e[:, d:]
+        c = np.zeros((m, n - d + 1))
+        np.cumsum(prod, axis=1, out=c[:, 1:])
+        i = np.arange(P + 1 - d)
+        j = i + d
+        a_f, b_f = P - j, n - 1 - j  # forward rows: s = t - j, t = P..n-1
+        a_b, b_b = i, n - 1 - P + i  # backward rows: s = u + i, u = 0..n-1-P
+        s = (c[:, b_f + 1] - c[:, a_f]) + (c[:, b_b + 1] - c[:, a_b])
+        glag[:, i, j] = s
+        glag[:, j, i] = s
+    c1 = np.zeros((m, n + 1))
+    np.cumsum(e, axis=1, out=c1[:, 1:])
+    lags = np.arange(P + 1)
+    lin = (c1[:, n - lags] - c1[:, P - lags]) + (c1[:, rows + lags] - c1[:, lags])  # (m, P+1)
+    order = np.r_[np.arange(1, P + 1), 0]  # augmented column -> lag
+    g = np.empty((m, P + 2, P + 2))
+    g[:, 0, 0] = 2.0 * rows
+    g[:, 0, 1:] = lin[:, order]
+    g[:, 1:, 0] = lin[:, order]
+    g[:, 1:, 1:] = glag[:, order][:, :, order]
+    return g
+
+
+def _cholesky(g: np.ndarray) -> np.ndarray:
+    """Batched Cholesky with a relative ridge that grows until every factor exists."""
+    scale = np.einsum("mii->m", g)[:, None, None] / g.shape[-1]
+    eye = np.eye(g.shape[-1])
+    for ridge in (1e-12, 1e-10, 1e-8, 1e-6):
+        try:
+            return np.linalg.cholesky(g + ridge * scale * eye)
+        except np.linalg.LinAlgError:
+            continue
+    raise np.linalg.LinAlgError("AR fit: lag Gram matrix is not positive definite")
+
+
+def fit_ar_coefficients(
+    resid: np.ndarray, *, pmax: int, order: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """AR coefficients of each channel's residual, order by BIC (or fixed).
+
+    Parameters
+    ----------
+    resid : ndarray of shape (n_times, m)
+        Residuals, one column per channel.
+    pmax : int
+        Largest order considered (P).
+    order : int, optional
+        Fixed order instead of the BIC choice (then P = order).
+
+    Returns
+    -------
+    coefs : ndarray of shape (m, p_used)
+        a₁ … a_p per channel, zero-padded to the largest chosen order.
+    orders : ndarray of int, shape (m,)
+        Chosen order p per channel.
+    """
+    e = np.ascontiguousarray(resid.T, dtype=float)
+    m, n = e.shape
+    P = int(order) if order is not None else int(pmax)
+    P = max(1, min(P, n // 4))
+    L = _cholesky(_lag_gram(e, P))
+    last = L[:, -1, :]  # (m, P+2)
+    tail = np.cumsum((last**2)[:, ::-1], axis=1)[:, ::-1]  # tail[:, q] = sum_{i>=q}
+    N = 2.0 * (n - P)
+    if order is not None:
+        orders = np.full(m, P, int)
+    else:
+        p = np.arange(P + 1)
+        rss = np.maximum(tail[:, 1 : P + 2], np.finfo(float).tiny)  # RSS_p uses q = p + 1 columns
+        bic = N * np.log(rss / N) + (p + 1) * np.log(N)
+        orders = np.argmin(bic, axis=1)
+    width = int(orders.max()) if m else 0
+    coefs = np.zeros((m, width))
+    for c in range(m):
+        q = orders[c] + 1
+        if q > 1:
+            b = solve_triangular(L[c, :q, :q], last[c, :q], trans="T", lower=True)
+            coefs[c, : q - 1] = b[1:]
+    return coefs, orders
+
+
+def whitening_filters(coefs: np.ndarray) -> np.ndarray:
+    """f = [1, −a₁ … −a_p] per channel, shape (m, p + 1)."""
+    return np.hstack([np.ones((coefs.shape[0], 1)), -coefs])
+
+
+def whiten_data(Y: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Filter column c of Y (n_times, m) with f[c]; samples before 0 equal sample 0."""
+    n = Y.shape[0]
+    p = f.shape[1] - 1
+    ypad = np.vstack([np.repeat(Y[:1], p, axis=0), Y])
+    out = np.zeros_like(Y, dtype=float)
+    for lag in range(p + 1):
+        out += f[:, lag] * ypad[p - lag : p - lag + n]
+    return out
+
+
+def whiten_design(X: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """The shared design X (n_times, k) filtered with each channel's f: shape (m, n_times, k)."""
+    n, k = X.shape
+    m, p1 = f.shape
+    p = p1 - 1
+    xpad = np.vstack([np.repeat(X[:1], p, axis=0), X])
+    windows = np.lib.stride_tricks.sliding_window_view(xpad, p1, axis=0)  # (n, k, p+1); [.., w] = x[t-p+w]
+    frev = f[:, ::-1]  # lag l sits at window position p - l
+    out = np.empty((m, n, k))
+    for t0 in range(0, n, _BLOCK):
+        t1 = min(n, t0 + _BLOCK)
+        out[:, t0:t1, :] = np.tensordot(frev, windows[t0:t1], axes=([1], [2]))
+    return out
+
+
+def batched_wls(
+    Xw: np.ndarray, yw: np.ndarray, w: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Solve (XᵀWX) β = XᵀWy per channel. Xw (m, n, k), yw (m, n), w (m, n) or None.
+
+    Returns β (m, k) and (XᵀWX)⁻¹ (m, k, k).
+    """
+    xt = Xw.transpose(0, 2, 1) if w is None else (Xw * w[..., None]).transpose(0, 2, 1)
+    gram_inv = np.linalg.inv(xt @ Xw)
+    beta = np.einsum("mij,mj->mi", gram_inv, np.einsum("mkn,mn->mk", xt, yw))
+    return beta, gram_inv
+
+
+def fit_ar(
+    X: np.ndarray, Y: np.ndarray, *, pmax: int, order: int | None = None
+) -> SolverResult:
+    """AR(p) pre-whitened least squares (one pass, as nilearn / MNE-NIRS).
+
+    OLS → AR model of each channel's residual (order fixed or by BIC up to
+    ``pmax``) → whitening of y and X → OLS on the whitened data;
+    σ̂² = ‖y_w − X_wβ̂‖² / (n − k), cov = σ̂² (X_wᵀX_w)⁻¹, dof = n − k.
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_times, k)
+    Y : ndarray of shape (n_times, m)
+    pmax : int
+        Largest AR order for the BIC choice.
+    order : int, optional
+        Fixed AR order.
+    """
+    n, k = X.shape
+    ols = fit_ols(X, Y)
+    coefs, orders = fit_ar_coefficients(Y - X @ ols.beta.T, pmax=pmax, order=order)
+    f = whitening_filters(coefs)
+    Xw, yw = whiten_design(X, f), whiten_data(Y, f).T
+    beta, gram_inv = batched_wls(Xw, yw)
+    r = yw - np.einsum("mnk,mk->mn", Xw, beta)
+    sigma2 = np.einsum("mn,mn->m", r, r) / (n - k)
+    m = Y.shape[1]
+    return SolverResult(
+        beta=beta,
+        cov=sigma2[:, None, None] * gram_inv,
+        dof=np.full(m, float(n - k)),
+        ar_order=orders,
+        n_iter=np.ones(m, int),
+    )

@@ -1,0 +1,253 @@
+"""AR-IRLS: autoregressive pre-whitening with robust (Tukey bisquare) IRLS.
+
+Barker, J. W., Aarabi, A. & Huppert, T. J. (2013). Autoregressive model based
+algorithm for correcting motion and serially correlated errors in fNIRS.
+Biomed. Opt. Express 4(8), 1366-1379. doi:10.1364/BOE.4.001366
+(and the NIRS toolbox's ``+nirs/+math/ar_irls.m``, which we follow).
+
+Per channel, vectorised across the channels of one design:
+
+1. OLS start β⁰.
+2. Outer loop, while ‖β − β₀‖ / ‖β₀‖ > ``tol`` (1 %) and fewer than ``max_iter``
+   (10) passes:
+   a. residual e = y − Xβ; AR model of e, order by BIC up to Pmax
+      (:func:`._ar.fit_ar_coefficients`); with ``robust_ar=True`` (default)
+      the AR model is refitted on w·e, w the bisquare weights of the first
+      fit's innovations (:func:`robust_ar_coefficients`, the toolbox's
+      ``robust_ar_fit.m``, Barker et al. 2016): additive motion spikes
+      otherwise bias the AR coefficients towards white noise, the whitened
+      residual stays coloured and the robust scale, blind to the spikes,
+      underestimates the SE (null false-positive rate ≈ 20 % in our tests);
+   b. causal whitening f = [1, −a₁ … −a_p] of y and X;
+   c. robust regression of y_f on X_f by IRLS with Tukey's bisquare,
+      w(u) = (1 − u²)² for |u| < 1, else 0, u = r_adj / (c·s), c = 4.685
+      (95 % efficiency at the normal); r_adj = r / √(1 − h) with h the
+      leverages of X_f (DuMouchel & O'Brien), s = MAD/0.6745 of r_adj
+      (the median of |r_adj| leaving out the k − 1 smallest, as MATLAB's
+      ``robustfit``); inner loop until every |Δβ| ≤ 10⁻⁶·|β| or 50 passes.
+3. Scale: Street, Carroll & Ruppert's (1988) robust σ (MATLAB's
+   ``statrobustsigma``), floored as ``robustfit`` does by the OLS/robust blend;
+   cov(β) = s² (X_fᵀ W X_f)⁻¹.
+4. Degrees of freedom by Satterthwaite's approximation, as the toolbox:
+   H = diag(w) − A(AᵀA)⁻¹Aᵀ with A = diag(w) X_f, dof = tr(HᵀH)² / tr((HᵀH)²).
+   The toolbox forms H (n × n); :func:`satterthwaite_dof` gets both traces from
+   k × k matrices in O(n k²) (derivation in its docstring).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._ar import batched_wls, fit_ar_coefficients, whiten_data, whiten_design, whitening_filters
+from ._ols import SolverResult, fit_ols
+
+_INNER_TOL = 1e-6
+_INNER_MAX = 50
+_LEVERAGE_MAX = 0.9999
+_MAD_NORMAL = 0.6745
+_CHUNK_BYTES = 64e6
+
+
+def tukey_bisquare(u: np.ndarray) -> np.ndarray:
+    """Tukey's bisquare weight w(u) = (1 − u²)² for |u| < 1, else 0."""
+    return np.where(np.abs(u) < 1.0, (1.0 - u**2) ** 2, 0.0)
+
+
+def mad_sigma(r: np.ndarray, k: int) -> np.ndarray:
+    """Robust scale per row of r (m, n): median of |r| without its k − 1 smallest, / 0.6745."""
+    a = np.abs(r)
+    n = a.shape[1]
+    length = n - (k - 1)
+    hi = (k - 1) + length // 2
+    lo = hi if length % 2 else hi - 1
+    part = np.partition(a, sorted({lo, hi}), axis=1)
+    return 0.5 * (part[:, lo] + part[:, hi]) / _MAD_NORMAL
+
+
+def robust_ar_coefficients(
+    resid: np.ndarray, *, pmax: int, c: float = 4.685
+) -> tuple[np.ndarray, np.ndarray]:
+    """AR fit that ignores additive outliers (toolbox ``robust_ar_fit.m``).
+
+    Fit, whiten the residual with the fit, give each sample the bisquare
+    weight of its innovation (scale: median absolute deviation / 0.6745),
+    refit on the weighted residual w·e (order again by BIC).
+
+    Parameters
+    ----------
+    resid : ndarray of shape (n_times, m)
+    pmax : int
+    c : float
+
+    Returns
+    -------
+    coefs, orders : as :func:`nirsflow.glm._ar.fit_ar_coefficients`
+    """
+    coefs, _ = fit_ar_coefficients(resid, pmax=pmax)
+    innov = whiten_data(resid, whitening_filters(coefs))
+    mad = np.median(np.abs(innov - np.median(innov, axis=0)), axis=0) / _MAD_NORMAL
+    mad = np.where(mad > 0, mad, 1.0)
+    w = tukey_bisquare(innov / (c * mad))
+    return fit_ar_coefficients(w * resid, pmax=pmax)
+
+
+def _robust_sigma(radj: np.ndarray, s: np.ndarray, h: np.ndarray, c: float, k: int) -> np.ndarray:
+    """Street, Carroll & Ruppert (1988) σ with O'Brien's leverage term (``statrobustsigma``)."""
+    n = radj.shape[1]
+    st = (s * c)[:, None]
+    u = radj / st
+    inside = np.abs(u) < 1.0
+    phi = np.where(inside, u * (1.0 - u**2) ** 2, 0.0)
+    dphi = np.where(inside, (1.0 - u**2) * (1.0 - 5.0 * u**2), 0.0)
+    m1 = dphi.mean(axis=1)
+    m2 = np.sum((1.0 - h) * phi**2, axis=1) / (n - k)
+    kk = 1.0 + (k / n) * (1.0 - m1) / m1
+    return kk * np.sqrt(m2) * st[:, 0] / m1
+
+
+def robust_fit(
+    Xw: np.ndarray, yw: np.ndarray, *, c: float = 4.685
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tukey-bisquare IRLS per channel (MATLAB ``robustfit`` semantics).
+
+    Parameters
+    ----------
+    Xw : ndarray of shape (m, n, k)
+        Whitened design of each channel.
+    yw : ndarray of shape (m, n)
+        Whitened data.
+    c : float
+        Tuning constant.
+
+    Returns
+    -------
+    beta : ndarray of shape (m, k)
+    cov : ndarray of shape (m, k, k)
+        s² (XᵀWX)⁻¹.
+    w : ndarray of shape (m, n)
+        Final robust weights.
+    """
+    m, n, k = Xw.shape
+    beta, gram_inv = batched_wls(Xw, yw)
+    h = np.minimum(_LEVERAGE_MAX, np.einsum("mnk,mnk->mn", Xw @ gram_inv, Xw))
+    adj = 1.0 / np.sqrt(1.0 - h)
+    r = yw - np.einsum("mnk,mk->mn", Xw, beta)
+    ols_s = np.sqrt(np.einsum("mn,mn->m", r, r) / (n - k))
+    tiny_s = 1e-6 * yw.std(axis=1)
+    tiny_s = np.where(tiny_s > 0, tiny_s, 1.0)
+    w = np.ones((m, n))
+    for _ in range(_INNER_MAX):
+        s = np.maximum(mad_sigma(r * adj, k), tiny_s)
+        w = tukey_bisquare(r * adj / (c * s[:, None]))
+        new, gram_inv = batched_wls(Xw, yw, w)
+        done = np.abs(new - beta) <= _INNER_TOL * np.maximum(np.abs(new), np.abs(beta))
+        beta = new
+        r = yw - np.einsum("mnk,mk->mn", Xw, beta)
+        if done.all():
+            break
+    radj = r * adj
+    s_mad = np.maximum(mad_sigma(radj, k), tiny_s)
+    robust_s = _robust_sigma(radj, s_mad, h, c, k)
+    s = np.maximum(robust_s, np.sqrt((ols_s**2 * k**2 + robust_s**2 * n) / (k**2 + n)))
+    return beta, (s**2)[:, None, None] * gram_inv, w
+
+
+def satterthwaite_dof(w: np.ndarray, Xw: np.ndarray) -> np.ndarray:
+    """Satterthwaite dof tr(H²)² / tr(H⁴), H = D − A(AᵀA)⁻¹Aᵀ, D = diag(w), A = D X_f.
+
+    With Q an orthonormal basis of A (n × k), ρᵢ = ‖qᵢ‖² (leverages of A),
+    M = QᵀDQ, H symmetric:
+
+    - tr(H²) = Σ w² − 2 Σ w ρ + k
+    - tr(H⁴) = Σ w⁴ + k + 2 tr(M²) + 4 Σ w² ρ − 4 Σ w³ ρ − 4 Σ w ρ
+
+    and tr(M²) = tr((G⁻¹C)²) with G = AᵀA, C = AᵀDA, so nothing n × n is formed.
+
+    Parameters
+    ----------
+    w : ndarray of shape (m, n)
+        Robust weights.
+    Xw : ndarray of shape (m, n, k)
+        Whitened design.
+
+    Returns
+    -------
+    ndarray of shape (m,)
+    """
+    k = Xw.shape[2]
+    A = Xw * w[..., None]
+    g_inv = np.linalg.pinv(A.transpose(0, 2, 1) @ A, hermitian=True)
+    rho = np.einsum("mnk,mnk->mn", A @ g_inv, A)
+    C = (A * w[..., None]).transpose(0, 2, 1) @ A
+    gc = g_inv @ C
+    tr_m2 = np.einsum("mij,mji->m", gc, gc)
+    w2 = w**2
+    tr_h2 = w2.sum(1) - 2 * (w * rho).sum(1) + k
+    tr_h4 = (w2**2).sum(1) + k + 2 * tr_m2 + 4 * (w2 * rho).sum(1) - 4 * (w2 * w * rho).sum(1) - 4 * (w * rho).sum(1)
+    return tr_h2**2 / tr_h4
+
+
+def fit_ar_irls(
+    X: np.ndarray,
+    Y: np.ndarray,
+    *,
+    pmax: int,
+    c: float = 4.685,
+    tol: float = 0.01,
+    max_iter: int = 10,
+    robust_ar: bool = True,
+) -> SolverResult:
+    """AR-IRLS of every channel on the shared design X (Barker et al. 2013).
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_times, k)
+        Design (full column rank).
+    Y : ndarray of shape (n_times, m)
+        Data, one column per channel.
+    pmax : int
+        Largest AR order (the toolbox's default is 4·fs).
+    c : float, default=4.685
+        Tukey bisquare tuning constant.
+    tol : float, default=0.01
+        Outer-loop relative change of β.
+    max_iter : int, default=10
+        Outer iterations at most.
+    robust_ar : bool, default=True
+        Fit the AR model robustly (:func:`robust_ar_coefficients`).
+
+    Returns
+    -------
+    SolverResult
+        dof is the Satterthwaite estimate; ``n_iter`` the outer passes.
+    """
+    n, k = X.shape
+    m = Y.shape[1]
+    beta = fit_ols(X, Y).beta
+    cov = np.empty((m, k, k))
+    dof = np.empty(m)
+    orders = np.zeros(m, int)
+    n_iter = np.zeros(m, int)
+    active = np.ones(m, bool)
+    chunk = max(1, int(_CHUNK_BYTES // (n * k * 8)))
+    for _ in range(max_iter):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        for start in range(0, idx.size, chunk):
+            sel = idx[start : start + chunk]
+            y = Y[:, sel]
+            resid = y - X @ beta[sel].T
+            if robust_ar:
+                coefs, orders[sel] = robust_ar_coefficients(resid, pmax=pmax, c=c)
+            else:
+                coefs, orders[sel] = fit_ar_coefficients(resid, pmax=pmax)
+            f = whitening_filters(coefs)
+            Xw, yw = whiten_design(X, f), whiten_data(y, f).T
+            new, cov[sel], w = robust_fit(Xw, yw, c=c)
+            dof[sel] = satterthwaite_dof(w, Xw)
+            change = np.linalg.norm(new - beta[sel], axis=1) / np.linalg.norm(beta[sel], axis=1)
+            beta[sel] = new
+            n_iter[sel] += 1
+            active[sel] = change > tol
+    return SolverResult(beta=beta, cov=cov, dof=dof, ar_order=orders, n_iter=n_iter)

@@ -1,0 +1,251 @@
+"""Discover the recordings, events and trial logs of a study folder.
+
+The layout is BIDS where BIDS has a rule (fNIRS-BIDS for ``nirs/``), see
+DESIGN.md, "The data a study leaves"::
+
+    STUDY/
+      dataset_description.json  participants.tsv  study.toml  rois.toml
+      sub-01/
+        nirs/sub-01_task-teleop_nirs.snirf      one continuous session
+        nirs/sub-01_task-teleop_events.tsv      onset, duration, trial_type, run
+        beh/sub-01_task-teleop_run-01_beh.mcap  one MCAP log per trial
+      derivatives/                              never read here
+
+``trial_type`` names a condition as ``MODALITY/DELAY`` (``exocentric/0.5``:
+modality egocentric, haptic or exocentric; delay in seconds); rows typed
+``baseline`` or ``rest`` are allowed and are not conditions. ``run`` (an
+integer) links a trial to ``beh/..._run-RR_beh.mcap``.
+
+The ROI map is ``STUDY/rois.toml`` unless the configuration names one
+(``[roi] map``); its format is a ``[rois]`` table of ROI name → source–detector
+pairs::
+
+    [rois]
+    APFC = ["S1_D1", "S2_D1"]
+    LDLPFC = ["S3_D2"]
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from ..errors import UserError
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["MODALITIES", "Participant", "Study", "discover_study", "parse_condition",
+           "read_roi_map", "read_study_events"]
+
+MODALITIES = ("egocentric", "haptic", "exocentric")
+"""The paper's assistance modalities (III), in the order tables use."""
+
+NON_CONDITIONS = ("baseline", "rest")
+"""``trial_type`` values that mark session phases, not conditions."""
+
+_RUN = re.compile(r"_run-(\d+)_beh\.mcap$")
+_PAIR = re.compile(r"^S\d+_D\d+$")
+
+
+def parse_condition(trial_type: str) -> tuple[str, float]:
+    """``"exocentric/0.5"`` → ``("exocentric", 0.5)``.
+
+    Raises
+    ------
+    ValueError
+        If the modality is unknown or the delay is not a number >= 0.
+    """
+    modality, sep, delay = str(trial_type).strip().partition("/")
+    if not sep or modality not in MODALITIES:
+        raise ValueError(f"unknown condition {trial_type!r}")
+    try:
+        d = float(delay)
+    except ValueError:
+        raise ValueError(f"unknown condition {trial_type!r} (delay is not a number)") from None
+    if not d >= 0:
+        raise ValueError(f"unknown condition {trial_type!r} (negative delay)")
+    return modality, d
+
+
+@dataclass(frozen=True)
+class Participant:
+    """One participant's files.
+
+    Attributes
+    ----------
+    id : str
+        The BIDS folder name, e.g. ``"sub-01"``.
+    snirf : Path
+        The session's recording.
+    events_path : Path
+    events : pandas.DataFrame
+        The condition trials: ``onset``, ``duration`` (s), ``trial_type``,
+        ``modality``, ``delay`` (s), ``run`` (int, or -1 if the file has no
+        ``run`` column); baseline and rest rows removed.
+    logs : dict of int to Path
+        Trial log of each run found under ``beh/``.
+    """
+
+    id: str
+    snirf: Path
+    events_path: Path
+    events: pd.DataFrame = field(repr=False)
+    logs: dict[int, Path]
+
+
+@dataclass(frozen=True)
+class Study:
+    """A study folder's participants and ROI map."""
+
+    root: Path
+    participants: tuple[Participant, ...]
+    roi_map: dict[str, tuple[str, ...]]
+    roi_map_path: Path
+
+
+def read_roi_map(path: str | os.PathLike) -> dict[str, tuple[str, ...]]:
+    """Read a ROI map TOML (``[rois]`` table: name → list of ``"S<i>_D<j>"``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise UserError("ROI map not found", path=path,
+                        hint="write a rois.toml in the study folder or set [roi] map")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise UserError(f"ROI map is not valid TOML ({err})", path=path) from None
+    rois = data.get("rois")
+    if not isinstance(rois, dict) or not rois:
+        raise UserError("ROI map has no [rois] table", path=path,
+                        hint='e.g. [rois] APFC = ["S1_D1", "S2_D1"]')
+    out = {}
+    for name, pairs in rois.items():
+        if (not isinstance(pairs, list) or not pairs
+                or not all(isinstance(p, str) and _PAIR.match(p) for p in pairs)):
+            raise UserError(f"ROI {name!r} must list source-detector pairs like \"S1_D1\"",
+                            path=path)
+        out[str(name)] = tuple(pairs)
+    return out
+
+
+def read_study_events(path: str | os.PathLike) -> pd.DataFrame:
+    """Read a study's ``events.tsv`` and parse its conditions (see module docstring)."""
+    path = Path(path)
+    try:
+        ev = pd.read_csv(path, sep="\t", na_values=["n/a"], keep_default_na=False)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise UserError(f"events file is unreadable ({err})", path=path) from None
+    missing = [c for c in ("onset", "duration", "trial_type") if c not in ev.columns]
+    if missing:
+        raise UserError(f"events file lacks column(s) {', '.join(missing)}", path=path,
+                        hint="BIDS events.tsv: onset, duration, trial_type, run")
+    ev["trial_type"] = ev["trial_type"].astype(str).str.strip()
+    ev = ev[~ev["trial_type"].str.lower().isin(NON_CONDITIONS)].reset_index(drop=True)
+    try:
+        parsed = [parse_condition(tt) for tt in ev["trial_type"]]
+    except ValueError as err:
+        raise UserError(f"events file names an {err}", path=path,
+                        hint=f"trial_type must be MODALITY/DELAY with MODALITY one of "
+                             f"{', '.join(MODALITIES)}, or {' or '.join(NON_CONDITIONS)}") from None
+    if not parsed:
+        raise UserError("events file has no condition trials", path=path)
+    for col in ("onset", "duration"):
+        ev[col] = pd.to_numeric(ev[col], errors="coerce")
+    if ev[["onset", "duration"]].isna().any().any():
+        raise UserError("events file has missing or non-numeric onset/duration", path=path)
+    if "run" in ev.columns:
+        run = pd.to_numeric(ev["run"], errors="coerce")
+        if run.isna().any() or (run != run.round()).any():
+            raise UserError("events file has a non-integer run", path=path)
+        run = run.astype(int)
+    else:
+        run = pd.Series(-1, index=ev.index)
+    return pd.DataFrame({
+        "onset": ev["onset"].astype(float), "duration": ev["duration"].astype(float),
+        "trial_type": ev["trial_type"], "modality": [p[0] for p in parsed],
+        "delay": [p[1] for p in parsed], "run": run,
+    })
+
+
+def _one(folder: Path, pattern: str, what: str) -> Path:
+    found = sorted(folder.glob(pattern))
+    if len(found) != 1:
+        raise UserError(f"expected one {what} ({pattern}), found {len(found)}", path=folder,
+                        hint="see docs/analysis.md for the study-folder layout")
+    return found[0]
+
+
+def _participant(folder: Path) -> Participant:
+    nirs = folder / "nirs"
+    if not nirs.is_dir():
+        raise UserError("participant has no nirs/ folder", path=folder,
+                        hint="see docs/analysis.md for the study-folder layout")
+    snirf = _one(nirs, "*.snirf", "SNIRF recording")
+    events_path = _one(nirs, "*_events.tsv", "events file")
+    events = read_study_events(events_path)
+    logs: dict[int, Path] = {}
+    for p in sorted((folder / "beh").glob("*_beh.mcap")):
+        m = _RUN.search(p.name)
+        if m is None:
+            logger.warning("%s: no _run-NN_ in the name; ignored", p)
+            continue
+        run = int(m.group(1))
+        if run in logs:
+            raise UserError(f"two trial logs for run {run}", path=folder / "beh")
+        logs[run] = p
+    runs = set(events["run"])
+    if logs and runs == {-1}:
+        raise UserError("events file has no run column to match the trial logs",
+                        path=events_path, hint="add a run column (integer, as in _run-NN_)")
+    missing = sorted(r for r in runs - set(logs) if r >= 0)
+    if missing:
+        logger.warning("%s: no trial log for run(s) %s; their behaviour is missing",
+                       folder.name, ", ".join(map(str, missing)))
+    extra = sorted(set(logs) - runs)
+    if extra:
+        logger.warning("%s: trial log(s) for run(s) %s not in the events file; ignored",
+                       folder.name, ", ".join(map(str, extra)))
+        logs = {r: p for r, p in logs.items() if r in runs}
+    return Participant(id=folder.name, snirf=snirf, events_path=events_path, events=events,
+                       logs=logs)
+
+
+def discover_study(path: str | os.PathLike, *, roi_map: str | os.PathLike | None = None
+                   ) -> Study:
+    """Find every participant's recording, events and trial logs.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The study folder.
+    roi_map : str or PathLike, optional
+        ROI map TOML; default ``STUDY/rois.toml``.
+
+    Returns
+    -------
+    Study
+        Participants in the order of their folder names.
+
+    Raises
+    ------
+    UserError
+        No folder, no ``sub-*`` participant, a participant without exactly one
+        SNIRF and one events file, an events file naming an unknown condition,
+        or a missing/invalid ROI map.
+    """
+    root = Path(path)
+    if not root.is_dir():
+        raise UserError("study folder not found", path=root, hint="check the path")
+    folders = sorted(p for p in root.glob("sub-*") if p.is_dir())
+    if not folders:
+        raise UserError("no participants (sub-* folders) in the study folder", path=root,
+                        hint="see docs/analysis.md for the study-folder layout")
+    participants = tuple(_participant(f) for f in folders)
+    roi_path = Path(roi_map) if roi_map is not None else root / "rois.toml"
+    return Study(root=root, participants=participants, roi_map=read_roi_map(roi_path),
+                 roi_map_path=roi_path)

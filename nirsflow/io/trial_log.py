@@ -1,0 +1,543 @@
+"""MCAP trial logs: the writer the simulator records with, and the reader the analysis uses.
+
+The layout (topics, schemas, metadata) is defined once in
+:mod:`nirsflow.io.schemas`; see DESIGN.md, "MCAP trial log". Messages are JSON
+with JSON Schema in zstd-compressed chunks. ``log_time`` (and ``publish_time``)
+is the session clock's simulation time in nanoseconds.
+
+A writer that is killed leaves a readable partial log: chunks are closed at
+least every ``flush_interval_s`` of simulation time and written straight to the
+destination, and :func:`read_trial_log` recovers every complete chunk of a file
+that was cut short (a sequential pass with the ``mcap`` library's stream
+reader, stopping at the cut), with a warning.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import logging
+import os
+import struct
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+from mcap.exceptions import McapError
+from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from .. import __version__
+from ..errors import UserError
+from .schemas import (
+    COMMAND_AXES,
+    METADATA_ROUTE,
+    METADATA_TRIAL,
+    SYNC_EVENTS,
+    TOPICS,
+    VIEWPOINT_COST_TERMS,
+    schema_bytes,
+)
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "CommandStream",
+    "HapticsStream",
+    "StateStream",
+    "TrialLog",
+    "TrialLogWriter",
+    "ViewpointStream",
+    "read_trial_log",
+]
+
+_NS = 1_000_000_000
+
+
+# --- encoding helpers -------------------------------------------------------------------
+
+def _stamp(t_ns: int) -> dict[str, int]:
+    return {"sec": t_ns // _NS, "nsec": t_ns % _NS}
+
+
+def _vec(v, keys: str = "xyz") -> dict[str, float]:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (len(keys),):
+        raise ValueError(f"expected {len(keys)} values for {{{','.join(keys)}}}, got {a.shape}")
+    return {k: float(x) for k, x in zip(keys, a)}
+
+
+def _clearance(d) -> float | None:
+    d = float(d)
+    if np.isnan(d) or d < 0:
+        raise ValueError(f"clearance must be >= 0 or inf, got {d}")
+    return None if np.isinf(d) else d
+
+
+def _json_meta(d: Mapping[str, Any]) -> dict[str, str]:
+    return {str(k): json.dumps(v, sort_keys=True, allow_nan=False) for k, v in d.items()}
+
+
+def _unjson_meta(d: Mapping[str, str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        try:
+            out[k] = json.loads(v)
+        except ValueError:  # a plain string written by another tool
+            out[k] = v
+    return out
+
+
+def _check_route(route: Mapping[str, Any]) -> dict[str, Any]:
+    centerline = np.asarray(route.get("centerline", ()), dtype=float)
+    if centerline.ndim != 2 or centerline.shape[1] != 3 or len(centerline) < 2:
+        raise ValueError(f"route['centerline'] must have shape (n >= 2, 3), got {centerline.shape}")
+    target = route.get("target")
+    if not isinstance(target, Mapping) or "center" not in target or "radius" not in target:
+        raise ValueError("route['target'] must be {'center': [x, y, z], 'radius': r}")
+    return {
+        "centerline": centerline.tolist(),
+        "target": {"center": list(_vec(target["center"]).values()),
+                   "radius": float(target["radius"])},
+        **{k: v for k, v in route.items() if k not in ("centerline", "target")},
+    }
+
+
+# --- writer -----------------------------------------------------------------------------
+
+class TrialLogWriter:
+    """Write one trial's MCAP log.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        Destination ``.mcap`` file, written in place (a killed run leaves a
+        readable partial log).
+    trial : dict
+        The ``trial`` metadata (see :data:`nirsflow.io.schemas.TRIAL_KEYS`);
+        values must be JSON-serialisable.
+    route : dict
+        ``{"centerline": [[x, y, z], ...], "target": {"center": [x, y, z], "radius": r}}``
+        in metres.
+    flush_interval_s : float, default=1.0
+        A chunk is closed and written whenever this much simulation time has
+        passed since the last one, so a killed writer loses at most this much.
+
+    Notes
+    -----
+    Every ``t_ns`` is the session clock's simulation time in nanoseconds (an
+    integer >= 0). Non-finite numbers are refused, except clearances, where
+    ``inf`` (nothing within range) is stored as ``null``.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        *,
+        trial: Mapping[str, Any],
+        route: Mapping[str, Any],
+        flush_interval_s: float = 1.0,
+    ) -> None:
+        if not flush_interval_s > 0:
+            raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s}")
+        self._route = _check_route(route)
+        trial_meta = _json_meta(trial)
+        route_meta = _json_meta(self._route)
+        self.path = Path(path)
+        self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        self._mcap = Writer(self._file, chunk_size=8 * 1024 * 1024,
+                            compression=CompressionType.ZSTD)
+        self._mcap.start(profile="", library=f"nirsflow {__version__}")
+        self._mcap.add_metadata(METADATA_TRIAL, trial_meta)
+        self._mcap.add_metadata(METADATA_ROUTE, route_meta)
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._sequence: dict[str, int] = {}
+        self._interval_ns = int(round(flush_interval_s * _NS))
+        self._last_flush_ns: int | None = None
+        self._closed = False
+
+    # -- plumbing
+    def _channel(self, topic: str) -> int:
+        if topic not in self._channels:
+            name = TOPICS[topic]
+            if name not in self._schemas:
+                self._schemas[name] = self._mcap.register_schema(
+                    name, "jsonschema", schema_bytes(name))
+            self._channels[topic] = self._mcap.register_channel(
+                topic, "json", self._schemas[name])
+            self._sequence[topic] = 0
+        return self._channels[topic]
+
+    def _emit(self, topic: str, t_ns: int, message: dict) -> None:
+        if self._closed:
+            raise ValueError("write to a closed TrialLogWriter")
+        data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+        cid = self._channel(topic)
+        self._sequence[topic] += 1
+        self._mcap.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns,
+                               sequence=self._sequence[topic])
+        if self._last_flush_ns is None:
+            self._last_flush_ns = t_ns
+        elif t_ns - self._last_flush_ns >= self._interval_ns:
+            self._mcap.flush()
+            self._last_flush_ns = t_ns
+
+    @staticmethod
+    def _time(t_ns) -> int:
+        t = int(t_ns)
+        if t != t_ns or t < 0:
+            raise ValueError(f"t_ns must be an integer >= 0 (nanoseconds), got {t_ns!r}")
+        return t
+
+    def _transform(self, t: int, child: str, position, orientation) -> None:
+        self._emit("/tf", t, {
+            "timestamp": _stamp(t), "parent_frame_id": "world", "child_frame_id": child,
+            "translation": _vec(position), "rotation": _vec(orientation, "xyzw"),
+        })
+
+    # -- topics
+    def state(self, t_ns: int, *, position, orientation, linear_velocity, angular_velocity,
+              in_collision: bool, min_clearance: float) -> None:
+        """Vehicle state (m, xyzw, m/s, rad/s); also ``/rov/pose`` and ``/tf`` world→base_link."""
+        t = self._time(t_ns)
+        pos, quat = _vec(position), _vec(orientation, "xyzw")
+        self._emit("/rov/state", t, {
+            "timestamp": _stamp(t), "frame_id": "world", "position": pos, "orientation": quat,
+            "linear_velocity": _vec(linear_velocity), "angular_velocity": _vec(angular_velocity),
+            "in_collision": bool(in_collision), "min_clearance": _clearance(min_clearance),
+        })
+        self._emit("/rov/pose", t, {"timestamp": _stamp(t), "frame_id": "world",
+                                    "pose": {"position": pos, "orientation": quat}})
+        self._transform(t, "base_link", position, orientation)
+
+    def command(self, t_ns: int, *, issued: Mapping[str, float],
+                applied: Mapping[str, float]) -> None:
+        """Operator command as issued and as applied after the delay line."""
+        t = self._time(t_ns)
+        self._emit("/operator/command", t, {
+            "timestamp": _stamp(t),
+            "issued": {k: float(issued[k]) for k in COMMAND_AXES},
+            "applied": {k: float(applied[k]) for k in COMMAND_AXES},
+        })
+
+    def haptics(self, t_ns: int, *, clearance: Sequence[float],
+                intensity: Sequence[float]) -> None:
+        """Clearance (m) and intensity per actuator (same length)."""
+        t = self._time(t_ns)
+        if len(clearance) != len(intensity):
+            raise ValueError("clearance and intensity need one entry per actuator each")
+        self._emit("/haptics/intensity", t, {
+            "timestamp": _stamp(t),
+            "clearance": [_clearance(d) for d in clearance],
+            "intensity": [float(x) for x in intensity],
+        })
+
+    def viewpoint(self, t_ns: int, *, position, orientation, cost: Mapping[str, float],
+                  candidates: int) -> None:
+        """DAVS camera pose and cost terms; also ``/tf`` world→davs_camera."""
+        t = self._time(t_ns)
+        self._emit("/davs/viewpoint", t, {
+            "timestamp": _stamp(t), "frame_id": "world", "position": _vec(position),
+            "orientation": _vec(orientation, "xyzw"),
+            "cost": {k: float(cost[k]) for k in VIEWPOINT_COST_TERMS},
+            "candidates": int(candidates),
+        })
+        self._transform(t, "davs_camera", position, orientation)
+
+    def image(self, t_ns: int, *, camera: Literal["ego", "exo"], jpeg: bytes) -> None:
+        """A rendered JPEG frame of the egocentric or exocentric camera."""
+        t = self._time(t_ns)
+        if camera not in ("ego", "exo"):
+            raise ValueError(f"camera must be 'ego' or 'exo', got {camera!r}")
+        self._emit(f"/camera/{camera}/image", t, {
+            "timestamp": _stamp(t),
+            "frame_id": "base_link" if camera == "ego" else "davs_camera",
+            "data": base64.b64encode(bytes(jpeg)).decode("ascii"), "format": "jpeg",
+        })
+
+    def scene(self, t_ns: int, *, vertices, faces, centerline) -> None:
+        """The facility mesh (vertices (V, 3) m, faces (F, 3) indices), route and target."""
+        t = self._time(t_ns)
+        v = np.asarray(vertices, dtype=float)
+        f = np.asarray(faces, dtype=np.int64)
+        c = np.asarray(centerline, dtype=float)
+        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+            raise ValueError(f"vertices and faces must be (n, 3), got {v.shape}, {f.shape}")
+        ident = {"position": _vec((0, 0, 0)), "orientation": _vec((0, 0, 0, 1), "xyzw")}
+        pts = [_vec(p) for p in v]
+        target = self._route["target"]
+        d = 2.0 * target["radius"]
+
+        def entity(eid: str, **prims) -> dict:
+            e = {"timestamp": _stamp(t), "frame_id": "world", "id": eid,
+                 "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False, "metadata": [],
+                 **{k: [] for k in ("arrows", "cubes", "spheres", "cylinders", "lines",
+                                    "triangles", "texts", "models")}}
+            e.update(prims)
+            return e
+
+        self._emit("/scene", t, {"deletions": [], "entities": [
+            entity("facility", triangles=[{
+                "pose": ident, "points": pts, "color": _vec((0.6, 0.6, 0.65, 1.0), "rgba"),
+                "colors": [], "indices": f.reshape(-1).tolist()}]),
+            entity("route", lines=[{
+                "type": 0, "pose": ident, "thickness": 0.05, "scale_invariant": False,
+                "points": [_vec(p) for p in c], "color": _vec((0.1, 0.8, 0.2, 1.0), "rgba"),
+                "colors": [], "indices": []}]),
+            entity("target", spheres=[{
+                "pose": {"position": _vec(target["center"]), "orientation": ident["orientation"]},
+                "size": _vec((d, d, d)), "color": _vec((1.0, 0.3, 0.2, 0.4), "rgba")}]),
+        ]})
+
+    def sync(self, t_ns: int, event: str, detail: str = "") -> None:
+        """A synchronisation event (one of :data:`nirsflow.io.schemas.SYNC_EVENTS`)."""
+        t = self._time(t_ns)
+        if event not in SYNC_EVENTS:
+            raise ValueError(f"unknown sync event {event!r}; expected one of {SYNC_EVENTS}")
+        self._emit("/sync", t, {"timestamp": _stamp(t), "event": event, "detail": str(detail)})
+
+    def close(self) -> None:
+        """Write the summary and close the file (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._mcap.finish()
+        finally:
+            self._file.close()
+
+    def __enter__(self) -> TrialLogWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# --- reader -----------------------------------------------------------------------------
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True)
+class StateStream:
+    """``/rov/state``: n samples.
+
+    t (n,) s; position (n, 3) m; orientation (n, 4) xyzw; linear_velocity (n, 3) m/s;
+    angular_velocity (n, 3) rad/s; in_collision (n,) bool; min_clearance (n,) m (inf: none).
+    """
+
+    t: np.ndarray
+    position: np.ndarray
+    orientation: np.ndarray
+    linear_velocity: np.ndarray
+    angular_velocity: np.ndarray
+    in_collision: np.ndarray
+    min_clearance: np.ndarray
+
+
+@dataclass(frozen=True)
+class CommandStream:
+    """``/operator/command``: t (n,) s; issued, applied (n, 4) in order surge, sway, heave, yaw."""
+
+    t: np.ndarray
+    issued: np.ndarray
+    applied: np.ndarray
+
+
+@dataclass(frozen=True)
+class HapticsStream:
+    """``/haptics/intensity``: t (n,) s; clearance (n, N) m (inf: none); intensity (n, N)."""
+
+    t: np.ndarray
+    clearance: np.ndarray
+    intensity: np.ndarray
+
+
+@dataclass(frozen=True)
+class ViewpointStream:
+    """``/davs/viewpoint``: t (n,) s; position (n, 3) m; orientation (n, 4) xyzw; cost_total (n,)."""
+
+    t: np.ndarray
+    position: np.ndarray
+    orientation: np.ndarray
+    cost_total: np.ndarray
+
+
+@dataclass(frozen=True)
+class TrialLog:
+    """One trial log as arrays (times in seconds of the session clock).
+
+    Attributes
+    ----------
+    path : Path
+    trial : dict
+        The ``trial`` metadata (empty if the log has none).
+    route : dict
+        ``centerline`` ndarray (n, 3) m (empty (0, 3) if absent) and ``target``
+        (``{"center": ndarray (3,), "radius": float}`` or None).
+    state, command, haptics, viewpoint : StateStream, CommandStream, HapticsStream, ViewpointStream
+    sync : pandas.DataFrame
+        Columns ``t`` (s), ``event``, ``detail``, in time order.
+    truncated : bool
+        The file was cut short; the streams hold what was recovered.
+    """
+
+    path: Path
+    trial: dict
+    route: dict
+    state: StateStream
+    command: CommandStream
+    haptics: HapticsStream
+    viewpoint: ViewpointStream
+    sync: pd.DataFrame
+    truncated: bool
+
+
+_READ_TOPICS = ("/rov/state", "/operator/command", "/haptics/intensity", "/davs/viewpoint",
+                "/sync")
+
+
+def _scan(path: Path) -> tuple[dict[str, dict], dict[str, list], bool]:
+    """One sequential pass over the records; stops at a cut."""
+    metadata: dict[str, dict] = {}
+    raw: dict[str, list] = {t: [] for t in _READ_TOPICS}
+    channels: dict[int, str] = {}
+    seen_header = seen_footer = False
+    with open(path, "rb") as f:
+        records = StreamReader(f, record_size_limit=2**31).records
+        try:
+            for rec in records:
+                if isinstance(rec, Header):
+                    seen_header = True
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec.topic
+                elif isinstance(rec, Message):
+                    topic = channels.get(rec.channel_id)
+                    if topic in raw:
+                        raw[topic].append((rec.log_time, rec.data))
+                elif isinstance(rec, Metadata):
+                    metadata[rec.name] = dict(rec.metadata)
+                elif isinstance(rec, Footer):
+                    seen_footer = True
+                elif isinstance(rec, Schema):
+                    pass
+        except McapError as err:
+            if not seen_header:
+                raise UserError(f"not an MCAP file ({err})", path=path,
+                                hint="pass a trial log written as MCAP") from None
+        except (EOFError, struct.error, ValueError, OSError):
+            if not seen_header:
+                raise UserError("not an MCAP file", path=path,
+                                hint="pass a trial log written as MCAP") from None
+    return metadata, raw, not seen_footer
+
+
+def _decode(path: Path, topic: str, items: list) -> tuple[np.ndarray, list[dict]]:
+    items.sort(key=lambda it: it[0])  # stable: equal times keep file order
+    t = np.array([it[0] for it in items], dtype=np.int64).astype(np.float64) / _NS
+    try:
+        msgs = [json.loads(it[1]) for it in items]
+    except ValueError as err:
+        raise UserError(f"a {topic} message is not valid JSON ({err})", path=path) from None
+    return t, msgs
+
+
+def _xyz(msgs: list[dict], key: str, keys: str = "xyz") -> np.ndarray:
+    return np.array([[m[key][k] for k in keys] for m in msgs], dtype=float).reshape(-1, len(keys))
+
+
+def _dist(v) -> float:
+    return np.inf if v is None else float(v)
+
+
+def read_trial_log(path: str | os.PathLike) -> TrialLog:
+    """Read a trial log into arrays.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        An MCAP file with the topics of :mod:`nirsflow.io.schemas`; topics
+        that are absent give empty streams.
+
+    Returns
+    -------
+    TrialLog
+
+    Raises
+    ------
+    UserError
+        The file is missing, not MCAP, has a malformed message, or was cut
+        before any message was written.
+
+    Notes
+    -----
+    A file cut short (writer killed) is read up to the last complete chunk,
+    with a warning, and ``truncated`` is set.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise UserError("trial log not found", path=path, hint="check the path")
+    metadata, raw, truncated = _scan(path)
+    n_msgs = sum(len(v) for v in raw.values())
+    if truncated:
+        if n_msgs == 0:
+            raise UserError("trial log is cut short before its first complete chunk",
+                            path=path, hint="re-run the trial")
+        logger.warning("%s: trial log is cut short; read %d messages up to the cut",
+                       path, n_msgs)
+    try:
+        trial = _unjson_meta(metadata.get(METADATA_TRIAL, {}))
+        route_meta = _unjson_meta(metadata.get(METADATA_ROUTE, {}))
+        centerline = np.asarray(route_meta.get("centerline", np.empty((0, 3))), float)
+        centerline = centerline.reshape(-1, 3)
+        target = route_meta.get("target")
+        if target is not None:
+            target = {"center": np.asarray(target["center"], float).reshape(3),
+                      "radius": float(target["radius"])}
+
+        t, m = _decode(path, "/rov/state", raw["/rov/state"])
+        state = StateStream(
+            t=t, position=_xyz(m, "position"), orientation=_xyz(m, "orientation", "xyzw"),
+            linear_velocity=_xyz(m, "linear_velocity"),
+            angular_velocity=_xyz(m, "angular_velocity"),
+            in_collision=np.array([bool(x["in_collision"]) for x in m], dtype=bool),
+            min_clearance=np.array([_dist(x["min_clearance"]) for x in m], dtype=float))
+
+        t, m = _decode(path, "/operator/command", raw["/operator/command"])
+        command = CommandStream(t=t, issued=_xyz(m, "issued", COMMAND_AXES),
+                                applied=_xyz(m, "applied", COMMAND_AXES))
+
+        t, m = _decode(path, "/haptics/intensity", raw["/haptics/intensity"])
+        n_act = len(m[0]["intensity"]) if m else 0
+        haptics = HapticsStream(
+            t=t,
+            clearance=np.array([[_dist(d) for d in x["clearance"]] for x in m],
+                               dtype=float).reshape(len(m), n_act),
+            intensity=np.array([x["intensity"] for x in m], dtype=float).reshape(len(m), n_act))
+
+        t, m = _decode(path, "/davs/viewpoint", raw["/davs/viewpoint"])
+        viewpoint = ViewpointStream(
+            t=t, position=_xyz(m, "position"), orientation=_xyz(m, "orientation", "xyzw"),
+            cost_total=np.array([x["cost"]["total"] for x in m], dtype=float))
+
+        t, m = _decode(path, "/sync", raw["/sync"])
+        sync = pd.DataFrame({"t": t, "event": [x["event"] for x in m],
+                             "detail": [x.get("detail", "") for x in m]})
+    except (KeyError, TypeError, IndexError) as err:
+        raise UserError(f"trial log has a malformed message or metadata ({err!r})",
+                        path=path, hint="check it against nirsflow.io.schemas") from None
+
+    for stream in (state, command, haptics, viewpoint):
+        for a in vars(stream).values():
+            _frozen(a)
+    return TrialLog(path=path, trial=trial,
+                    route={"centerline": _frozen(centerline), "target": target},
+                    state=state, command=command, haptics=haptics, viewpoint=viewpoint,
+                    sync=sync, truncated=truncated)

@@ -1,0 +1,189 @@
+"""Omnibus tests: the 3 × 4 RM-ANOVA, Friedman with Kendall's W, Shapiro–Wilk (paper IV-D, V).
+
+Thin, checked wrappers over pingouin (≥ 0.7.0: older versions compute the
+interaction epsilon wrongly in two-way designs with both factors > 2 levels)
+and scipy that return plain records, so that the orchestration in
+``_run_tests`` never reads library-specific column names.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+import pingouin as pg
+from scipy import stats as sps
+
+__all__ = ["AnovaEffect", "FriedmanResult", "friedman", "rm_anova", "shapiro"]
+
+
+@contextlib.contextmanager
+def _quiet_pingouin() -> Iterator[None]:
+    """Silence pingouin 0.7.0's pandas ≥ 3 deprecation notices and 0/0 warnings."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        warnings.filterwarnings("ignore", category=DeprecationWarning, module="pingouin")
+        warnings.filterwarnings("ignore", category=FutureWarning, module="pingouin")
+        yield
+
+
+@dataclass(frozen=True)
+class AnovaEffect:
+    """One effect of a repeated-measures ANOVA.
+
+    Attributes
+    ----------
+    source : str
+        The effect: a factor name, or ``"A * B"`` for the interaction (pingouin's naming).
+    F : float
+        F statistic.
+    df1, df2 : float
+        Uncorrected numerator and denominator degrees of freedom.
+    p : float
+        Greenhouse–Geisser corrected p-value (equal to the uncorrected one when eps = 1).
+    p_unc : float
+        Uncorrected p-value.
+    eps : float
+        Greenhouse–Geisser epsilon (1 for a two-level factor).
+    np2 : float
+        Partial eta squared, SS_effect / (SS_effect + SS_error).
+    n : int
+        Number of participants.
+    """
+
+    source: str
+    F: float
+    df1: float
+    df2: float
+    p: float
+    p_unc: float
+    eps: float
+    np2: float
+    n: int
+
+
+@dataclass(frozen=True)
+class FriedmanResult:
+    """Friedman test of k related samples.
+
+    Attributes
+    ----------
+    Q : float
+        Tie-corrected Friedman chi-squared statistic.
+    df : int
+        k − 1.
+    p : float
+        Chi-squared p-value.
+    W : float
+        Kendall's W = Q / (n (k − 1)), tie-corrected.
+    n : int
+        Number of participants (blocks).
+    """
+
+    Q: float
+    df: int
+    p: float
+    W: float
+    n: int
+
+
+def rm_anova(
+    long: pd.DataFrame, *, dv: str, within: list[str], subject: str
+) -> list[AnovaEffect]:
+    """Repeated-measures ANOVA with Greenhouse–Geisser correction and partial η².
+
+    Parameters
+    ----------
+    long : DataFrame
+        Long format, complete: one row per subject and cell of ``within``.
+    dv : str
+        Column of the dependent variable.
+    within : list of str
+        One or two within-subject factors.
+    subject : str
+        Column identifying participants.
+
+    Returns
+    -------
+    list of AnovaEffect
+        One per effect, in pingouin's order (A, B, A * B). A degenerate design
+        (no variance) gives NaN statistics.
+
+    Notes
+    -----
+    ``pingouin.rm_anova(..., correction=True, effsize="np2")``; tested against
+    pingouin's own documented two-way example (``rm_anova2``).
+    """
+    n = int(long[subject].nunique())
+    two_way = len(within) > 1
+    with _quiet_pingouin():
+        aov = pg.rm_anova(data=long, dv=dv, within=within if two_way else within[0],
+                          subject=subject, correction=True, effsize="np2", detailed=two_way)
+    effects = []
+    for row in aov.to_dict("records"):
+        p_unc = float(row["p_unc"])
+        p_gg = float(row.get("p_GG_corr", math.nan))
+        effects.append(AnovaEffect(
+            source=str(row["Source"]), F=float(row["F"]), df1=float(row["ddof1"]),
+            df2=float(row["ddof2"]), p=p_gg if np.isfinite(p_gg) else p_unc, p_unc=p_unc,
+            eps=float(row.get("eps", math.nan)), np2=float(row["np2"]), n=n,
+        ))
+    return effects
+
+
+def friedman(wide) -> FriedmanResult:
+    """Friedman rank-sum test with Kendall's W.
+
+    Parameters
+    ----------
+    wide : array-like of shape (n, k)
+        One row per participant, one column per condition, no missing values.
+
+    Returns
+    -------
+    FriedmanResult
+        NaN statistics when every row is constant (no ranks to compare).
+
+    Notes
+    -----
+    ``pingouin.friedman(method="chisq")`` (identical to R's ``friedman.test``
+    and scipy's ``friedmanchisquare``); W = Q / (n (k − 1)).
+    """
+    x = np.asarray(wide, dtype=float)
+    if x.ndim != 2 or x.shape[1] < 3:
+        raise ValueError(f"friedman needs an (n, k ≥ 3) array, got shape {x.shape}")
+    n, k = x.shape
+    if n < 2 or np.all(np.ptp(x, axis=1) == 0):
+        return FriedmanResult(math.nan, k - 1, math.nan, math.nan, n)
+    long = pd.DataFrame({"s": np.repeat(np.arange(n), k), "c": np.tile(np.arange(k), n),
+                         "v": x.ravel()})
+    with _quiet_pingouin():
+        res = pg.friedman(data=long, dv="v", within="c", subject="s", method="chisq")
+    return FriedmanResult(Q=float(res["Q"].iloc[0]), df=int(res["ddof1"].iloc[0]),
+                          p=float(res["p_unc"].iloc[0]), W=float(res["W"].iloc[0]), n=n)
+
+
+def shapiro(x) -> tuple[float, float, int]:
+    """Shapiro–Wilk test of one cell.
+
+    Parameters
+    ----------
+    x : array-like of shape (n,)
+        The cell's values (NaN dropped).
+
+    Returns
+    -------
+    (W, p, n) : (float, float, int)
+        ``scipy.stats.shapiro``; W and p are NaN for n < 3 or constant data.
+    """
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size < 3 or np.ptp(x) == 0:
+        return math.nan, math.nan, int(x.size)
+    res = sps.shapiro(x)
+    return float(res.statistic), float(res.pvalue), int(x.size)

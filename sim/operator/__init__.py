@@ -1,0 +1,50 @@
+"""Synthetic operators: one perception model per modality, human-like control.
+
+No human data exists here, so participants are synthetic (DESIGN.md,
+"Synthetic participants"). They see telemetry through the delay line, their
+commands reach the vehicle through the delay line, and what they perceive
+depends on the modality (:mod:`sim.operator.perception`). Participants differ
+by seeded random effects (:class:`OperatorTraits`). Completion time,
+collisions and path error are measured from the closed loop, never drawn.
+"""
+
+from .centerline import Centerline, Projection
+from .config import OperatorConfig, PerceptionConfig, PopulationConfig
+from .control import FirstOrderLag, MoveAndWait, crossover_frequency, risk_limited_speed
+from .noise import OUProcess
+from .perception import (
+    MARGIN_AXES,
+    Telemetry,
+    clearance_from_intensity,
+    margins_from_hits,
+    quat_to_matrix,
+    view_rays,
+    yaw_of,
+)
+from .synthetic import HapticLaw, Modality, Raycaster, SyntheticOperator
+from .traits import OperatorTraits
+
+__all__ = [
+    "MARGIN_AXES",
+    "Centerline",
+    "FirstOrderLag",
+    "HapticLaw",
+    "Modality",
+    "MoveAndWait",
+    "OUProcess",
+    "OperatorConfig",
+    "OperatorTraits",
+    "PerceptionConfig",
+    "PopulationConfig",
+    "Projection",
+    "Raycaster",
+    "SyntheticOperator",
+    "Telemetry",
+    "clearance_from_intensity",
+    "crossover_frequency",
+    "margins_from_hits",
+    "quat_to_matrix",
+    "risk_limited_speed",
+    "view_rays",
+    "yaw_of",
+]

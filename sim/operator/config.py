@@ -1,0 +1,193 @@
+"""Configuration of the synthetic operator: population parameters, one place for every default.
+
+Values and their sources (see ``/work/shared/REFERENCES.md``, "Synthetic
+operator"; items marked *(check)* there were recalled, not read):
+
+- reaction times: visual ≈ 0.3 s, tactile shorter (Scott & Gray 2008 —
+  tactile warnings give the fastest braking responses; simple tactile RT
+  ~0.25–0.35 s);
+- crossover model (McRuer & Jex 1967): ωc = (π/2 − PM)/τ_total, falling as
+  the loop delay grows; ωc ≈ 2–5 rad/s without delay;
+- neuromuscular bandwidth ωn ≈ 10 rad/s (Nieuwenhuizen 2008; Zaal 2012);
+- distances in video judged at ~74 % of the truth (Renner et al. 2013);
+- perception error as an Ornstein–Uhlenbeck process (SUMO ``MSDriverState``);
+- between-person spread of controller parameters ±20–30 % (check).
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import Field
+
+from nirsflow.config import StrictModel
+
+__all__ = ["OperatorConfig", "PerceptionConfig", "PopulationConfig"]
+
+
+class PerceptionConfig(StrictModel):
+    """How one modality lets the operator see the scene.
+
+    Attributes
+    ----------
+    hfov_deg, vfov_deg : float
+        Field of view of the view the operator watches, degrees. 360 / 180
+        means all around (no field-of-view limit).
+    occluded : bool
+        Whether the view is occluded by the facility (the route ahead is seen
+        only as far as a ray from the camera reaches it).
+    rays_h, rays_v : int
+        Ray grid over the field of view used to judge margins (horizontal ×
+        vertical).
+    distance_scale : float
+        Judged distance / true distance (Renner et al. 2013: ~0.74 in video
+        and VR).
+    margin_error_rel : float
+        Stationary SD of the relative Ornstein–Uhlenbeck error on each judged
+        margin (log scale).
+    position_error_m : float
+        Stationary SD of the OU error on the judged offset from the route, m.
+    heading_error_rad : float
+        Stationary SD of the OU error on the judged heading, rad.
+    error_tau_s : float
+        Correlation time of those OU errors, s.
+    preview_m : float
+        Preview distance along the route the operator steers towards
+        (far point of two-point steering, Salvucci & Gray 2004), m.
+    """
+
+    hfov_deg: float = Field(80.0, gt=0.0, le=360.0)
+    vfov_deg: float = Field(60.0, gt=0.0, le=180.0)
+    occluded: bool = True
+    rays_h: int = Field(9, ge=1)
+    rays_v: int = Field(3, ge=1)
+    distance_scale: float = Field(0.74, gt=0.0)
+    margin_error_rel: float = Field(0.25, ge=0.0)
+    position_error_m: float = Field(0.10, ge=0.0)
+    heading_error_rad: float = Field(math.radians(4.0), ge=0.0)
+    error_tau_s: float = Field(2.0, gt=0.0)
+    preview_m: float = Field(2.0, gt=0.0)
+
+
+def _ego() -> PerceptionConfig:
+    return PerceptionConfig()
+
+
+def _exo() -> PerceptionConfig:
+    # DAVS placeholder: wide, unoccluded third-person view, lower judgement noise.
+    return PerceptionConfig(
+        hfov_deg=360.0,
+        vfov_deg=180.0,
+        occluded=False,
+        rays_h=12,
+        rays_v=3,
+        margin_error_rel=0.12,
+        position_error_m=0.05,
+        heading_error_rad=math.radians(2.5),
+        preview_m=3.0,
+    )
+
+
+class PopulationConfig(StrictModel):
+    """Population means and between-participant spreads of the traits.
+
+    Each trait is log-normal: ``mean · exp(sd · z − sd²/2)``, z ~ N(0, 1), so
+    its population mean is ``mean`` and its coefficient of variation ≈ ``sd``.
+
+    Attributes
+    ----------
+    skill_sd : float
+        Spread of skill (mean 1): scales cruise speed, crossover frequency and
+        how well the delayed state is extrapolated; divides judgement noise.
+    reaction_time_s, reaction_time_sd : float
+        Visual reaction time, s, and its spread.
+    haptic_rt_ratio : float
+        Tactile / visual reaction time (< 1: tactile cues are answered faster).
+    caution_sd : float
+        Spread of caution (mean 1): scales the margin kept from walls.
+    """
+
+    skill_sd: float = Field(0.15, ge=0.0)
+    reaction_time_s: float = Field(0.30, gt=0.0)
+    reaction_time_sd: float = Field(0.20, ge=0.0)
+    haptic_rt_ratio: float = Field(0.7, gt=0.0)
+    caution_sd: float = Field(0.25, ge=0.0)
+
+
+class OperatorConfig(StrictModel):
+    """Everything the synthetic operator's behaviour depends on (but the traits' draws).
+
+    Attributes
+    ----------
+    rate_hz : float
+        Rate at which the operator updates its command, Hz.
+    egocentric, exocentric : PerceptionConfig
+        Perception of the two views; the haptic modality uses ``egocentric``
+        plus the actuator intensities.
+    population : PopulationConfig
+        Trait means and spreads.
+    cruise_speed_m_s : float
+        Preferred speed in open water for skill 1, m/s (the paper's mean
+        speed ≈ 0.97 m/s at 0 s delay, Table I).
+    full_surge_speed_m_s, full_sway_speed_m_s, full_heave_speed_m_s : float
+        Speed the operator expects from a full stick deflection, m/s (learnt
+        in training; the closed loop corrects for any mismatch).
+    full_yaw_rate_rad_s : float
+        Yaw rate expected from a full deflection, rad/s.
+    phase_margin_deg : float
+        Phase margin kept by the crossover law ωc = (π/2 − PM)/τ_total.
+    crossover_max_rad_s, crossover_min_rad_s : float
+        Bounds on ωc, rad/s.
+    neuromuscular_tau_s : float
+        First-order lag of the hand on the stick (1/ωn), s.
+    motor_noise : float
+        Stationary SD of the OU motor noise on each normalised command axis.
+    margin_m : float
+        Clearance the operator wants to keep from a wall (caution 1), m.
+    drift_angle_rad : float
+        Heading error the operator allows for when judging sideways drift:
+        speed is kept so that v·τ·sin(angle) stays within the smallest side
+        margin, rad.
+    stop_margin_m : float
+        Clearance ahead at which the operator wants to have stopped, m.
+    avoid_gain : float
+        Lateral speed commanded per metre the judged margin is short of
+        ``margin_m``, 1/s.
+    haptic_gain : float
+        Speed away from an actuator's side per unit of normalised intensity,
+        m/s.
+    prediction : float
+        Share of the loop delay the operator extrapolates the delayed state
+        over (skill 1), 0–1.
+    move_and_wait_delay_s : float
+        Loop latency (round trip + RT) above which the operator moves and
+        waits in tight places (Ferrell 1965), s.
+    move_and_wait_margin_m : float
+        Judged margin under which a place counts as tight, m.
+    settle_s : float
+        Extra wait after a move, beyond the round trip, s.
+    """
+
+    rate_hz: float = Field(30.0, gt=0.0)
+    egocentric: PerceptionConfig = Field(default_factory=_ego)
+    exocentric: PerceptionConfig = Field(default_factory=_exo)
+    population: PopulationConfig = PopulationConfig()
+    cruise_speed_m_s: float = Field(1.0, gt=0.0)
+    full_surge_speed_m_s: float = Field(1.5, gt=0.0)
+    full_sway_speed_m_s: float = Field(1.0, gt=0.0)
+    full_heave_speed_m_s: float = Field(1.0, gt=0.0)
+    full_yaw_rate_rad_s: float = Field(1.5, gt=0.0)
+    phase_margin_deg: float = Field(50.0, gt=0.0, lt=90.0)
+    crossover_max_rad_s: float = Field(3.0, gt=0.0)
+    crossover_min_rad_s: float = Field(0.3, gt=0.0)
+    neuromuscular_tau_s: float = Field(0.1, gt=0.0)
+    motor_noise: float = Field(0.03, ge=0.0)
+    margin_m: float = Field(0.15, ge=0.0)
+    stop_margin_m: float = Field(0.15, ge=0.0)
+    drift_angle_rad: float = Field(0.15, gt=0.0)
+    avoid_gain: float = Field(1.5, ge=0.0)
+    haptic_gain: float = Field(0.6, ge=0.0)
+    prediction: float = Field(0.5, ge=0.0, le=1.0)
+    move_and_wait_delay_s: float = Field(0.9, gt=0.0)
+    move_and_wait_margin_m: float = Field(0.35, ge=0.0)
+    settle_s: float = Field(0.3, ge=0.0)

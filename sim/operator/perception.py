@@ -1,0 +1,201 @@
+"""What the operator perceives, one model per modality (DESIGN.md, "Synthetic participants").
+
+Everything here works on telemetry *as the operator receives it* — late by
+the telemetry link and by the operator's reaction time. The facility is
+static, so the camera image of a delayed pose is the facility seen from that
+pose: perception ray-casts the facility (``Facility.raycast``) from the pose
+the telemetry carries.
+
+- **egocentric**: the onboard camera. Rays fill its field of view (default
+  80° × 60°, a BlueROV2 low-light camera) from the camera at the vehicle's
+  nose; whatever lies outside the field of view or behind the first surface a
+  ray meets is not seen. The route ahead is seen only up to the farthest
+  preview point a ray reaches unobstructed.
+- **haptic**: the egocentric view, plus the actuator intensities, inverted
+  through the (trained) intensity law into a clearance per sector
+  (:func:`clearance_from_intensity`).
+- **exocentric**: a *placeholder for the DAVS view* until the DAVS optimiser
+  exists: a third-person view that shows the vehicle in its surroundings all
+  around (no field-of-view limit, no occlusion of the route ahead) with lower
+  judgement noise (:func:`sim.operator.config._exo`). The DAVS work replaces
+  it with a view whose occlusion and entropy terms set how well the scene is
+  judged.
+
+Judged distances are the true ones scaled by ``distance_scale`` (~0.74 in
+video and VR, Renner et al. 2013, ACM CSUR 46:23) and multiplied by
+exp(ε), ε an Ornstein–Uhlenbeck error (SUMO ``MSDriverState``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import PerceptionConfig
+
+__all__ = [
+    "MARGIN_AXES",
+    "Telemetry",
+    "clearance_from_intensity",
+    "margins_from_hits",
+    "quat_to_matrix",
+    "view_rays",
+    "yaw_of",
+]
+
+MARGIN_AXES = ("front", "back", "left", "right", "up", "down")
+"""Order of the judged margins."""
+
+_PAD_M = 0.10  # a surface within this of the vehicle's swept box blocks that axis
+_SIDE_REACH_M = 1.5  # side walls seen this far ahead or behind count as beside the vehicle
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """One telemetry message, as sent by the vehicle.
+
+    Attributes
+    ----------
+    t_ns : int
+        Simulation time it describes, ns.
+    position : ndarray of shape (3,)
+        World position, m.
+    orientation : ndarray of shape (4,)
+        Quaternion x, y, z, w (body → world).
+    linear_velocity : ndarray of shape (3,)
+        World-frame velocity, m/s.
+    yaw_rate : float
+        rad/s.
+    in_collision : bool
+    intensity : ndarray of shape (N,) or None
+        Actuator intensities measured at the vehicle (None when haptic cues
+        travel outside the telemetry link or the modality has none).
+    """
+
+    t_ns: int
+    position: np.ndarray
+    orientation: np.ndarray
+    linear_velocity: np.ndarray
+    yaw_rate: float
+    in_collision: bool
+    intensity: np.ndarray | None = None
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """Rotation matrix (3, 3) of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = (float(v) for v in q)
+    n = x * x + y * y + z * z + w * w
+    s = 2.0 / n if n > 0 else 0.0
+    return np.array(
+        [
+            [1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
+            [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
+            [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)],
+        ]
+    )
+
+
+def yaw_of(q) -> float:
+    """Heading (rotation about world Z) of a quaternion (x, y, z, w), rad."""
+    x, y, z, w = (float(v) for v in q)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def view_rays(cfg: PerceptionConfig) -> np.ndarray:
+    """Unit ray directions in the body frame covering the field of view, shape (R, 3).
+
+    A grid of ``rays_h`` azimuths × ``rays_v`` elevations centred on the
+    body X axis; a 360° field of view spreads the azimuths all around
+    (no duplicate at ±180°) and the poles are cast once.
+    """
+    if cfg.hfov_deg >= 360.0:
+        az = np.linspace(-math.pi, math.pi, cfg.rays_h, endpoint=False)
+    elif cfg.rays_h == 1:
+        az = np.zeros(1)
+    else:
+        az = np.radians(np.linspace(-cfg.hfov_deg / 2, cfg.hfov_deg / 2, cfg.rays_h))
+    el = (
+        np.zeros(1)
+        if cfg.rays_v == 1
+        else np.radians(np.linspace(-cfg.vfov_deg / 2, cfg.vfov_deg / 2, cfg.rays_v))
+    )
+    rays = []
+    for e in el:
+        if abs(abs(e) - math.pi / 2) < 1e-9:
+            rays.append([0.0, 0.0, math.copysign(1.0, e)])
+            continue
+        for a in az:
+            rays.append([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+    return np.asarray(rays)
+
+
+def margins_from_hits(hits_body: np.ndarray, half_extents: np.ndarray) -> np.ndarray:
+    """Free margins around the vehicle's box along its six body directions.
+
+    A surface point blocks motion along a body axis when it lies within the
+    box's cross-section on the other two axes (plus a 0.1 m pad); the margin
+    is then its distance beyond the box face. Side, top and bottom surfaces
+    seen ahead (within 1.5 m along X) are read as beside the vehicle: walls
+    are taken to continue, as an operator judging a corridor's width from the
+    view ahead does.
+
+    Parameters
+    ----------
+    hits_body : ndarray of shape (R, 3)
+        Surface points relative to the vehicle centre, body frame, m (rows of
+        NaN for rays that met nothing).
+    half_extents : ndarray of shape (3,)
+        Half length, width and height of the vehicle's box, m.
+
+    Returns
+    -------
+    ndarray of shape (6,)
+        Margins front, back, left, right, up, down (m, ≥ 0; inf when no
+        surface is seen that way).
+    """
+    h = hits_body[np.all(np.isfinite(hits_body), axis=1)]
+    out = np.full(6, np.inf)
+    if h.size == 0:
+        return out
+    ex, ey, ez = half_extents
+    ax, ay, az = np.abs(h[:, 0]), np.abs(h[:, 1]), np.abs(h[:, 2])
+    in_y, in_z = ay < ey + _PAD_M, az < ez + _PAD_M
+    along = ax < ex + _SIDE_REACH_M
+    groups = [
+        ((h[:, 0] > 0) & in_y & in_z, ax - ex),
+        ((h[:, 0] < 0) & in_y & in_z, ax - ex),
+        ((h[:, 1] > 0) & ~in_y & in_z & along, ay - ey),
+        ((h[:, 1] < 0) & ~in_y & in_z & along, ay - ey),
+        ((h[:, 2] > 0) & ~in_z & in_y & along, az - ez),
+        ((h[:, 2] < 0) & ~in_z & in_y & along, az - ez),
+    ]
+    for k, (mask, gap) in enumerate(groups):
+        if mask.any():
+            out[k] = max(float(gap[mask].min()), 0.0)
+    return out
+
+
+def clearance_from_intensity(
+    intensity: np.ndarray, *, i_max: float, d_thresh: float, d_min: float, gamma: float
+) -> np.ndarray:
+    """Invert the paper's intensity law into the clearance each actuator signals.
+
+    I = I_max·((d_thresh − d)/(d_thresh − d_min))^γ for d_min ≤ d ≤ d_thresh
+    (paper III-D), so d = d_thresh − (d_thresh − d_min)·(I/I_max)^(1/γ). A
+    silent actuator says only "farther than d_thresh": returned as inf.
+
+    Parameters
+    ----------
+    intensity : ndarray of shape (N,)
+        Felt intensities, in the units of ``i_max``.
+
+    Returns
+    -------
+    ndarray of shape (N,)
+        Clearance per actuator, m (inf where silent).
+    """
+    rel = np.clip(np.asarray(intensity, dtype=float) / i_max, 0.0, 1.0)
+    d = d_thresh - (d_thresh - d_min) * rel ** (1.0 / gamma)
+    return np.where(rel > 0.0, d, np.inf)

@@ -1,0 +1,328 @@
+"""The synthetic operator: perception of delayed telemetry → human-like commands.
+
+One update per operator tick (``OperatorConfig.rate_hz``):
+
+1. *Reaction time.* The telemetry that arrives (already late by the
+   telemetry link) enters a reaction-time delay line (visual RT); actuator
+   intensities enter their own, shorter one (tactile RT).
+2. *Perception* (:mod:`sim.operator.perception`): margins around the vehicle
+   from rays cast in the modality's view, the farthest visible point of the
+   route ahead, judged with scaling and Ornstein–Uhlenbeck errors; haptic
+   adds the clearance per actuator.
+3. *Prediction.* The delayed pose is extrapolated over a share of the loop
+   latency (more for skilled operators).
+4. *Control* (:mod:`sim.operator.control`): heading towards the preview
+   point and back onto the route with the crossover gain ωc = (π/2 − PM)/τ;
+   push away from walls judged closer than the wanted margin (and from
+   actuators that buzz); speed from perceived risk (v·τ ≤ visible margin,
+   slower in turns and where the route ahead is hidden); move-and-wait in
+   tight places under large delay; neuromuscular lag and motor noise.
+
+Commands are normalised (surge, sway, heave, yaw) ∈ [−1, 1], body frame
+(X forward, Y left, Z up; yaw positive counter-clockwise). Nothing here
+draws an outcome: completion time, collisions and path error come out of
+the closed loop with the vehicle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+import numpy as np
+
+from ..link import DelayLine
+from .centerline import Centerline
+from .config import OperatorConfig
+from .control import FirstOrderLag, MoveAndWait, crossover_frequency, risk_limited_speed
+from .noise import OUProcess
+from .perception import (
+    Telemetry,
+    clearance_from_intensity,
+    margins_from_hits,
+    quat_to_matrix,
+    view_rays,
+    yaw_of,
+)
+from .traits import OperatorTraits
+
+__all__ = ["HapticLaw", "Modality", "Raycaster", "SyntheticOperator"]
+
+Modality = Literal["egocentric", "haptic", "exocentric"]
+
+_VIEW_RANGE_M = 6.0
+_PREVIEW_FRACTIONS = np.array([1.0, 0.75, 0.5, 0.3, 0.15])
+
+
+class Raycaster(Protocol):
+    """What perception needs from the facility."""
+
+    def raycast(self, origins: np.ndarray, directions: np.ndarray, max_dist: float) -> np.ndarray:
+        """Distance to the first surface along each ray (inf or > max_dist: none)."""
+        ...
+
+
+@dataclass(frozen=True)
+class HapticLaw:
+    """The actuator layout and intensity law the operator learnt in training.
+
+    Attributes
+    ----------
+    directions : ndarray of shape (N, 3)
+        Unit vector from the vehicle centre to each actuator's sector, body frame.
+    i_max, d_thresh, d_min, gamma : float
+        Parameters of Iᵢ = I_max·Φ(dᵢ)·((d_thresh − dᵢ)/(d_thresh − d_min))^γ.
+    """
+
+    directions: np.ndarray
+    i_max: float
+    d_thresh: float
+    d_min: float
+    gamma: float
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+class SyntheticOperator:
+    """A synthetic participant flying one trial.
+
+    Parameters
+    ----------
+    modality : {"egocentric", "haptic", "exocentric"}
+    facility : Raycaster
+        The facility, for ray casts of the view.
+    centerline : Centerline
+        The route the operator follows.
+    target_center : array-like of shape (3,)
+        Centre of the target zone, m.
+    config : OperatorConfig
+    traits : OperatorTraits
+        This participant's random effects.
+    rng : numpy.random.Generator
+        Trial noise (seeded from (study seed, participant, run)).
+    round_trip_s : float
+        Control + telemetry delay, s (the operator knows the condition).
+    half_extents : array-like of shape (3,)
+        Half length, width, height of the vehicle's box, m.
+    camera_offset : array-like of shape (3,)
+        Onboard camera position in the body frame, m.
+    haptic : HapticLaw, optional
+        Required for the haptic modality.
+    """
+
+    def __init__(
+        self,
+        modality: Modality,
+        facility: Raycaster,
+        centerline: Centerline,
+        *,
+        target_center,
+        config: OperatorConfig,
+        traits: OperatorTraits,
+        rng: np.random.Generator,
+        round_trip_s: float,
+        half_extents,
+        camera_offset,
+        haptic: HapticLaw | None = None,
+    ) -> None:
+        if modality not in ("egocentric", "haptic", "exocentric"):
+            raise ValueError(f"unknown modality {modality!r}")
+        if modality == "haptic" and haptic is None:
+            raise ValueError("the haptic modality needs the actuators' HapticLaw")
+        self.modality = modality
+        self.facility = facility
+        self.route = centerline
+        self.target = np.asarray(target_center, dtype=float)
+        self.cfg = config
+        self.traits = traits
+        self.haptic = haptic if modality == "haptic" else None
+        self.view = config.exocentric if modality == "exocentric" else config.egocentric
+        self.half = np.asarray(half_extents, dtype=float)
+        self.cam = (
+            np.zeros(3) if modality == "exocentric" else np.asarray(camera_offset, dtype=float)
+        )
+        self.rays_body = view_rays(self.view)  # (R, 3)
+        self.latency_s = round_trip_s + traits.reaction_time_s
+        self.dt_s = 1.0 / config.rate_hz
+
+        skill = traits.skill
+        self._wc = crossover_frequency(
+            self.latency_s + config.neuromuscular_tau_s,
+            phase_margin_deg=config.phase_margin_deg,
+            min_rad_s=config.crossover_min_rad_s,
+            max_rad_s=config.crossover_max_rad_s * skill,
+        )
+        self._predict = min(config.prediction * skill, 1.0)
+        self._margin = config.margin_m * traits.caution
+        self._cruise = config.cruise_speed_m_s * skill
+        v = self.view
+        self._margin_err = OUProcess(rng, v.margin_error_rel / skill, tau_s=v.error_tau_s, size=6)
+        self._pos_err = OUProcess(rng, v.position_error_m / skill, tau_s=v.error_tau_s, size=2)
+        self._yaw_err = OUProcess(rng, v.heading_error_rad / skill, tau_s=v.error_tau_s, size=1)
+        self._motor = OUProcess(rng, config.motor_noise / skill, tau_s=0.5, size=4)
+        self._hand = FirstOrderLag(config.neuromuscular_tau_s, 4)
+        self._mw = MoveAndWait(
+            self.latency_s,
+            min_latency_s=config.move_and_wait_delay_s * skill,
+            settle_s=config.settle_s,
+        )
+        self._vis_rt: DelayLine[Telemetry] = DelayLine(traits.reaction_time_s)
+        self._hap_rt: DelayLine[np.ndarray] = DelayLine(traits.haptic_reaction_time_s)
+        self._s_hint = 0.0
+        self.last_phase = "continuous"
+        self.last_margins = np.full(6, np.inf)
+
+    # --- perception ------------------------------------------------------------------
+
+    def _look(self, tel: Telemetry):
+        """Cast the view's rays; return judged margins (6,) and the visible preview point."""
+        R = quat_to_matrix(tel.orientation)
+        cam_w = tel.position + R @ self.cam
+        dirs_body = self.rays_body
+        proj = self.route.project(tel.position, s_hint=self._s_hint)
+        self._s_hint = proj.s
+        s_prev = proj.s + self.view.preview_m * _PREVIEW_FRACTIONS
+        prev_pts = np.array([self.route.point_at(s) for s in s_prev])  # (P, 3)
+        to_prev = prev_pts - cam_w
+        prev_dist = np.linalg.norm(to_prev, axis=1)
+        prev_dirs = to_prev / np.maximum(prev_dist, 1e-9)[:, None]
+
+        origins = np.repeat(cam_w[None], len(dirs_body) + len(prev_pts), axis=0)
+        dirs = np.vstack([dirs_body @ R.T, prev_dirs])
+        dist = np.asarray(self.facility.raycast(origins, dirs, _VIEW_RANGE_M), dtype=float)
+        ray_d = dist[: len(dirs_body)]
+        ray_d = np.where(np.isfinite(ray_d) & (ray_d <= _VIEW_RANGE_M), ray_d, np.nan)
+        hits_body = self.cam + ray_d[:, None] * dirs_body
+        margins = margins_from_hits(hits_body, self.half)
+
+        if self.view.occluded:
+            prev_body = prev_dirs @ R  # world → body
+            az = np.degrees(np.arctan2(prev_body[:, 1], prev_body[:, 0]))
+            el = np.degrees(np.arcsin(np.clip(prev_body[:, 2], -1, 1)))
+            in_fov = (np.abs(az) <= self.view.hfov_deg / 2) & (np.abs(el) <= self.view.vfov_deg / 2)
+            clear = dist[len(dirs_body) :] >= prev_dist - 0.05
+            visible = in_fov & clear
+        else:
+            visible = np.ones(len(prev_pts), dtype=bool)
+        if visible.any():
+            k = int(np.argmax(visible))  # candidates run far → near
+            return margins, prev_pts[k], float(s_prev[k] - proj.s), proj
+        return margins, prev_pts[-1], 0.0, proj
+
+    # --- the update ------------------------------------------------------------------
+
+    def update(
+        self, t_ns: int, telemetry: Telemetry | None, intensity: np.ndarray | None = None
+    ) -> np.ndarray:
+        """One operator tick.
+
+        Parameters
+        ----------
+        t_ns : int
+            Simulation time now, ns.
+        telemetry : Telemetry or None
+            What the telemetry link delivers now (None before the first message).
+        intensity : ndarray of shape (N,), optional
+            Actuator intensities the operator feels now.
+
+        Returns
+        -------
+        ndarray of shape (4,)
+            Normalised command (surge, sway, heave, yaw) issued now.
+        """
+        dt = self.dt_s
+        margin_err = self._margin_err.step(dt)
+        pos_err = self._pos_err.step(dt)
+        yaw_err = float(self._yaw_err.step(dt)[0])
+        motor = self._motor.step(dt)
+        if telemetry is not None:
+            self._vis_rt.send(t_ns, telemetry)
+        if intensity is not None:
+            self._hap_rt.send(t_ns, np.asarray(intensity, dtype=float))
+        tel = self._vis_rt.receive(t_ns)
+        felt = self._hap_rt.receive(t_ns)
+        if tel is None:  # nothing seen yet: hands still
+            return np.clip(self._hand.step(np.zeros(4), dt), -1, 1)
+
+        raw_margins, preview, preview_visible_m, proj = self._look(tel)
+        margins = self.view.distance_scale * raw_margins * np.exp(margin_err)
+        self.last_margins = margins
+
+        # judged pose, extrapolated over part of the loop latency
+        yaw = yaw_of(tel.orientation) + yaw_err
+        lateral = np.array([-proj.tangent[1], proj.tangent[0], 0.0])
+        nl = np.linalg.norm(lateral)
+        lateral = lateral / nl if nl > 1e-6 else np.array([0.0, 1.0, 0.0])
+        pos = tel.position + pos_err[0] * lateral + np.array([0.0, 0.0, pos_err[1]])
+        ahead = self._predict * self.latency_s
+        pos = pos + ahead * tel.linear_velocity
+        yaw = yaw + ahead * tel.yaw_rate
+        cy, sy = math.cos(yaw), math.sin(yaw)
+
+        # heading towards the preview point, back onto the route
+        to_prev = preview - pos
+        target_dist = float(np.linalg.norm(self.target - pos))
+        if target_dist < self.view.preview_m:
+            to_prev = self.target - pos
+        heading_err = _wrap(math.atan2(to_prev[1], to_prev[0]) - yaw)
+        wc = self._wc
+        p2 = self.route.project(pos, s_hint=proj.s)
+        v_world = -0.5 * wc * (p2.offset - np.dot(p2.offset, p2.tangent) * p2.tangent)
+        v_body = np.array(
+            [cy * v_world[0] + sy * v_world[1], -sy * v_world[0] + cy * v_world[1], v_world[2]]
+        )
+
+        # walls judged too close push the vehicle away
+        short = np.maximum(self._margin - margins, 0.0)  # front, back, left, right, up, down
+        v_body[1] += self.cfg.avoid_gain * (short[3] - short[2])
+        v_body[2] += self.cfg.avoid_gain * (short[5] - short[4])
+        tight_m = float(np.min(margins[2:]))
+        front_m = float(margins[0])
+        if self.haptic is not None and felt is not None:
+            h = self.haptic
+            clearance = clearance_from_intensity(
+                felt, i_max=h.i_max, d_thresh=h.d_thresh, d_min=h.d_min, gamma=h.gamma
+            )
+            urgency = np.clip(felt / h.i_max, 0.0, 1.0)  # (N,)
+            push = -(urgency[:, None] * h.directions).sum(axis=0) * self.cfg.haptic_gain
+            v_body[1:] += push[1:]
+            front = h.directions[:, 0] > 0.5
+            if front.any():
+                front_m = min(front_m, float(clearance[front].min()))
+            tight_m = min(tight_m, float(clearance.min()))
+
+        # speed from perceived risk
+        speed = self._cruise * max(math.cos(heading_err), 0.0) ** 2
+        speed = min(
+            speed,
+            risk_limited_speed(
+                front_m, latency_s=self.latency_s, stop_margin_m=self.cfg.stop_margin_m
+            ),
+        )
+        speed = min(speed, max(preview_visible_m, 0.3) / max(self.latency_s, 0.5))
+        # sideways drift over one loop latency (v·τ·sin ψ_drift) must stay within the margins
+        drift = self.latency_s * math.sin(self.cfg.drift_angle_rad)
+        speed = min(speed, max(tight_m, 0.02) / max(drift, 1e-3))
+        if tel.in_collision:
+            speed = min(speed, 0.1)
+        speed = min(speed, target_dist)
+        surge_fb = 0.5 * (speed - float(tel.linear_velocity @ np.array([cy, sy, 0.0])))
+        yaw_rate = wc * heading_err
+
+        phase = self._mw.update(t_ns * 1e-9, tight=tight_m < self.cfg.move_and_wait_margin_m)
+        self.last_phase = phase
+        cmd = np.array(
+            [
+                (speed + surge_fb) / self.cfg.full_surge_speed_m_s,
+                v_body[1] / self.cfg.full_sway_speed_m_s,
+                v_body[2] / self.cfg.full_heave_speed_m_s,
+                yaw_rate / self.cfg.full_yaw_rate_rad_s,
+            ]
+        )
+        if phase == "wait":  # hands off the horizontal axes; depth is still held
+            cmd[[0, 1, 3]] = 0.0
+        cmd = np.clip(cmd, -1.0, 1.0)
+        return np.clip(self._hand.step(cmd, dt) + motor, -1.0, 1.0)

@@ -1,0 +1,313 @@
+"""One participant's continuous fNIRS session (paper IV-A, IV-C).
+
+:func:`simulate_session` turns the participant's trials (when each began,
+how long it lasted, what happened in it) into a raw-intensity recording of
+the whole session, with the events and the true parameters beside it:
+
+1. workload (``sim.physio.workload``): demand per trial, capacity,
+   recruitment per ROI;
+2. hemodynamics (``sim.physio.hemodynamics``): HRF-shaped HbO / HbR in each
+   channel, scaled by its ROI's recruitment and a channel gain (5 % of it in
+   short channels, Brigadoi & Cooper 2015);
+3. noise (``sim.physio.noise``): superficial systemic signal (cardiac,
+   respiration, Mayer, regional), a cerebral share of the Mayer waves, a
+   small task-locked scalp response, drift and white noise;
+4. inverse MBLL to ΔOD, instrument noise, motion artifacts
+   (``sim.physio.artifacts``), poorly coupled channels, raw intensity
+   (``sim.physio.intensity``).
+
+Random draws come from one generator seeded with
+``SeedSequence([study_seed, participant_index, PHYSIO_STREAM])``, apart from
+the trial streams ``[study_seed, participant_index, run]`` (runs are
+1…12) and the participant-trait stream ``[study_seed, participant_index]``.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import mne
+import numpy as np
+import pandas as pd
+
+from .artifacts import artifact_waveforms, draw_artifacts
+from .config import ROIS, PhysioConfig
+from .hemodynamics import block_regressors
+from .intensity import baseline_intensity, decoupled_od, hb_to_od, od_to_intensity
+from .montage import Montage, make_info, make_montage, roi_map
+from .noise import band_noise, drift, wandering_oscillation
+from .workload import demand, draw_participant, recruitment
+
+PHYSIO_STREAM = 0x50485953  # "PHYS": keeps the physiology stream apart from trial streams
+MEAS_DATE = dt.datetime(2026, 1, 5, 9, 0, 0, tzinfo=dt.UTC)
+TASK_SUPERFICIAL_UM = 0.05  # task-locked scalp HbO per unit demand (µM)
+
+
+@dataclass(frozen=True)
+class TrialRecord:
+    """What the physiology needs to know of one trial.
+
+    Attributes
+    ----------
+    run : int
+        Position in the session, 1…12.
+    modality : str
+        ``egocentric``, ``haptic`` or ``exocentric``.
+    delay_s : float
+        The condition's communication delay (s).
+    onset_s, duration_s : float
+        Start on the session clock and length of the trial (s).
+    n_corrections, n_near_misses, n_collisions : int
+        Counts from the trial log.
+    collision_rate_pct : float
+        Share of traversal time in collision (%).
+    """
+
+    run: int
+    modality: str
+    delay_s: float
+    onset_s: float
+    duration_s: float
+    n_corrections: int = 0
+    n_near_misses: int = 0
+    n_collisions: int = 0
+    collision_rate_pct: float = 0.0
+
+    @property
+    def trial_type(self) -> str:
+        """BIDS ``trial_type``: ``modality/delay`` with one decimal, e.g. ``exocentric/0.5``."""
+        return condition_label(self.modality, self.delay_s)
+
+
+def condition_label(modality: str, delay_s: float) -> str:
+    """``exocentric/0.5``: the condition name used in events and ground truth."""
+    return f"{modality}/{delay_s:.1f}"
+
+
+@dataclass(frozen=True)
+class Session:
+    """A simulated session.
+
+    Attributes
+    ----------
+    raw : mne.io.RawArray
+        Raw CW intensity (``fnirs_cw_amplitude``), trials as annotations.
+    events : pandas.DataFrame
+        Columns ``onset, duration, trial_type, run, modality, delay_s``.
+    truth : pandas.DataFrame
+        One row per trial × ROI: ``participant_id, run, modality, delay_s,
+        trial_type, roi, demand, capacity, engaged, recruitment, hbo_uM, hbr_uM``
+        (``hbo_uM``: mean plateau HbO over the ROI's channels, the β an
+        analysis with a unit-plateau regressor should recover).
+    params : dict
+        JSON-serialisable participant parameters: capacity, ROI gains, bad
+        channels, artifacts, channel gains, physiological frequencies.
+    """
+
+    raw: mne.io.RawArray
+    events: pd.DataFrame
+    truth: pd.DataFrame
+    params: dict = field(default_factory=dict)
+
+
+def _check_trials(trials: Sequence[TrialRecord], duration_s: float) -> None:
+    if not trials:
+        raise ValueError("a session needs at least one trial")
+    for tr in trials:
+        if tr.duration_s <= 0 or tr.onset_s < 0 or tr.onset_s + tr.duration_s > duration_s:
+            raise ValueError(f"trial run {tr.run} ({tr.onset_s}+{tr.duration_s} s) lies "
+                             f"outside the session (0-{duration_s} s)")
+
+
+def simulate_session(
+    trials: Sequence[TrialRecord],
+    *,
+    duration_s: float,
+    participant_index: int,
+    study_seed: int,
+    config: PhysioConfig | None = None,
+    participant_id: str | None = None,
+    montage: Montage | None = None,
+) -> Session:
+    """Simulate one participant's continuous raw-intensity fNIRS session.
+
+    Parameters
+    ----------
+    trials : sequence of TrialRecord
+        The session's trials on its clock.
+    duration_s : float
+        Length of the recording (s); every trial must end before it.
+    participant_index : int
+        1-based participant number (seeds).
+    study_seed : int
+        The study's seed.
+    config : PhysioConfig, optional
+    participant_id : str, optional
+        BIDS label (default ``sub-XX`` from the index).
+    montage : Montage, optional
+        Default :func:`~sim.physio.montage.make_montage` of ``config.montage``.
+
+    Returns
+    -------
+    Session
+    """
+    config = config or PhysioConfig()
+    _check_trials(trials, duration_s)
+    participant_id = participant_id or f"sub-{participant_index:02d}"
+    montage = montage or make_montage(config.montage)
+    rng = np.random.default_rng(np.random.SeedSequence([study_seed, participant_index, PHYSIO_STREAM]))
+    sfreq = config.montage.sfreq_hz
+    n_times = int(round(duration_s * sfreq))
+    pairs = montage.pair_names
+    n_pairs = len(pairs)
+    short = montage.short
+    rois = roi_map(montage)
+    roi_of = {ch: roi for roi, chans in rois.items() for ch in chans}
+
+    # 1. workload
+    wl = config.workload
+    person = draw_participant(rng, wl)
+    demands = np.array([
+        demand(tr.modality, tr.delay_s, duration_s=tr.duration_s, n_corrections=tr.n_corrections,
+               n_near_misses=tr.n_near_misses, collision_rate_pct=tr.collision_rate_pct,
+               config=wl, noise=float(rng.normal(0.0, wl.trial_demand_sd)))
+        for tr in trials
+    ])
+    recruit, engaged = recruitment(demands, person.capacity, wl)
+
+    # 2. hemodynamics: channel gain g_c · roi gain, recruitment per trial
+    ch_gain = np.clip(rng.normal(1.0, wl.channel_gain_sd, n_pairs), 0.0, None)
+    mean_roi_gain = float(np.mean([person.roi_gain[r] for r in ROIS]))
+    pair_gain = np.array([
+        person.roi_gain[roi_of[p]] if p in roi_of else wl.outside_roi_gain * mean_roi_gain
+        for p in pairs
+    ]) * ch_gain
+    pair_gain[short] = wl.short_channel_brain_fraction * mean_roi_gain * ch_gain[short]
+    amplitudes = wl.hbo_per_unit_uM * recruit[:, np.newaxis] * pair_gain[np.newaxis, :]
+    onsets = [tr.onset_s for tr in trials]
+    durations = [tr.duration_s for tr in trials]
+    evoked = block_regressors(onsets, durations, amplitudes, n_times=n_times, sfreq=sfreq)
+    hbo = evoked.copy()
+    hbr = wl.hbr_ratio * evoked
+
+    # 3. physiology
+    nz = config.noise
+    freqs = {
+        "cardiac": float(rng.normal(nz.cardiac_hz, nz.cardiac_hz_sd)),
+        "respiration": float(rng.normal(nz.respiration_hz, nz.respiration_hz_sd)),
+        "mayer": float(rng.normal(nz.mayer_hz, nz.mayer_hz_sd)),
+    }
+    osc = {k: wandering_oscillation(rng, n_times, sfreq, f, nz.frequency_wander_sd)
+           for k, f in freqs.items()}
+    cardiac = nz.cardiac_uM * osc["cardiac"]
+    slow_sys = nz.respiration_uM * osc["respiration"] + nz.mayer_uM * osc["mayer"]
+    short_idx = np.flatnonzero(short)
+    regional = band_noise(rng, len(short_idx), n_times, sfreq) * (
+        nz.regional_sd_ratio * slow_sys.std()
+    )
+    nearest = _nearest_short(montage)
+    share = np.where(short, 1.0, rng.uniform(*nz.superficial_share_long, n_pairs))
+    task_scalp = TASK_SUPERFICIAL_UM * block_regressors(
+        onsets, durations, demands[:, np.newaxis], n_times=n_times, sfreq=sfreq
+    )[0]
+    superficial_slow = slow_sys[np.newaxis, :] + regional[nearest] + task_scalp[np.newaxis, :]
+    hbo += share[:, None] * (cardiac[None, :] + superficial_slow)
+    hbr += share[:, None] * (nz.cardiac_hbr_ratio * cardiac[None, :]
+                             + nz.systemic_hbr_ratio * superficial_slow)
+    cerebral = np.where(short, 0.0, nz.cerebral_mayer_share * nz.mayer_uM)
+    hbo += cerebral[:, None] * osc["mayer"][None, :]
+    hbr += nz.systemic_hbr_ratio * cerebral[:, None] * osc["mayer"][None, :]
+    drift_amp = np.abs(rng.normal(nz.drift_uM, nz.drift_uM_sd, n_pairs))
+    hbo += drift(rng, n_pairs, n_times, sfreq, freqs_hz=nz.drift_hz, amplitude=drift_amp)
+    hbr += drift(rng, n_pairs, n_times, sfreq, freqs_hz=nz.drift_hz, amplitude=drift_amp / 2)
+    white_sd = np.clip(rng.normal(nz.white_uM, nz.white_uM_sd, n_pairs), 0.05, None)
+    hbo += white_sd[:, None] * rng.standard_normal((n_pairs, n_times))
+    hbr += white_sd[:, None] / 2 * rng.standard_normal((n_pairs, n_times))
+
+    # 4. optics: inverse MBLL, instrument noise, motion, coupling, intensity
+    cp = config.coupling
+    wavelengths = config.montage.wavelengths_nm
+    od = hb_to_od(hbo, hbr, distances_m=montage.distances_m, wavelengths_nm=wavelengths,
+                  ppf=cp.ppf)
+    od += config.noise.od_white_sd * rng.standard_normal(od.shape)
+    artifacts = draw_artifacts(rng, montage.pairs, duration_s, config.artifacts)
+    motion = artifact_waveforms(artifacts, pairs, od.std(axis=(1, 2)), n_times=n_times,
+                                sfreq=sfreq)
+    od += motion[:, None, :] * rng.uniform(0.9, 1.1, (n_pairs, len(wavelengths), 1))
+    long_idx = np.flatnonzero(~short)
+    n_bad = int(rng.binomial(len(long_idx), cp.bad_fraction))
+    bad_idx = np.sort(rng.choice(long_idx, size=n_bad, replace=False))
+    bad = np.zeros(n_pairs, bool)
+    bad[bad_idx] = True
+    od[bad] = decoupled_od(rng, n_bad, len(wavelengths), n_times, sfreq, cp)
+    i0 = baseline_intensity(rng, short, bad, len(wavelengths), cp)
+    intensity = od_to_intensity(od, i0).reshape(n_pairs * len(wavelengths), n_times)
+
+    raw = _make_raw(intensity, montage, config, participant_id, trials)
+    events = _events_table(trials)
+    truth = _truth_table(trials, participant_id, demands, person.capacity, engaged, recruit,
+                         person.roi_gain, rois, ch_gain, pairs, bad, config)
+    params = {
+        "participant_id": participant_id,
+        "capacity": person.capacity,
+        "roi_gain": person.roi_gain,
+        "bad_channels": [pairs[i] for i in bad_idx],
+        "artifacts": [a.as_dict() for a in artifacts],
+        "channel_gain": dict(zip(pairs, pair_gain.round(6).tolist())),
+        "physiology_hz": freqs,
+        "seed": [study_seed, participant_index, PHYSIO_STREAM],
+    }
+    return Session(raw=raw, events=events, truth=truth, params=params)
+
+
+def _nearest_short(montage: Montage) -> np.ndarray:
+    """Index (into the short channels) of the short channel nearest each pair, (n_pairs,)."""
+    mids = montage.midpoints
+    short_mids = mids[montage.short]
+    d = np.linalg.norm(mids[:, None, :] - short_mids[None, :, :], axis=2)
+    return np.argmin(d, axis=1)
+
+
+def _make_raw(intensity, montage, config, participant_id, trials) -> mne.io.RawArray:
+    info = make_info(montage, config.montage)
+    info["subject_info"] = {"his_id": participant_id}
+    raw = mne.io.RawArray(intensity, info, verbose="error")
+    raw.set_meas_date(MEAS_DATE)
+    raw.set_annotations(mne.Annotations(
+        onset=[tr.onset_s for tr in trials], duration=[tr.duration_s for tr in trials],
+        description=[tr.trial_type for tr in trials],
+    ))
+    return raw
+
+
+def _events_table(trials: Sequence[TrialRecord]) -> pd.DataFrame:
+    return pd.DataFrame({
+        "onset": [round(tr.onset_s, 4) for tr in trials],
+        "duration": [round(tr.duration_s, 4) for tr in trials],
+        "trial_type": [tr.trial_type for tr in trials],
+        "run": [tr.run for tr in trials],
+        "modality": [tr.modality for tr in trials],
+        "delay_s": [tr.delay_s for tr in trials],
+    })
+
+
+def _truth_table(trials, participant_id, demands, capacity, engaged, recruit, roi_gain, rois,
+                 ch_gain, pairs, bad, config) -> pd.DataFrame:
+    """Per trial × ROI truth; ``hbo_uM`` averages the ROI's well-coupled channels."""
+    wl = config.workload
+    gain_of = {p: g for p, g, b in zip(pairs, ch_gain, bad) if not b}
+    rows = []
+    for tr, d, s, r in zip(trials, demands, engaged, recruit):
+        for roi in ROIS:
+            good = [gain_of[c] for c in rois[roi] if c in gain_of]
+            mean_ch = float(np.mean(good)) if good else float("nan")
+            hbo = wl.hbo_per_unit_uM * roi_gain[roi] * mean_ch * r
+            rows.append({
+                "participant_id": participant_id, "run": tr.run, "modality": tr.modality,
+                "delay_s": tr.delay_s, "trial_type": tr.trial_type, "roi": roi,
+                "demand": d, "capacity": capacity, "engaged": s, "recruitment": r,
+                "hbo_uM": hbo, "hbr_uM": wl.hbr_ratio * hbo,
+            })
+    return pd.DataFrame(rows)

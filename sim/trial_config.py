@@ -1,0 +1,86 @@
+"""Configuration of one trial: facility, vehicle, haptics, operator, links, rates, timeout.
+
+Every default lives here (and in the section models it composes). A study
+config carries one :class:`TrialConfig`; ``run-trial --config`` reads one
+from TOML.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field, model_validator
+
+from nirsflow.config import StrictModel
+
+from .haptics import HapticConfig
+from .link import LinkConfig
+from .operator.config import OperatorConfig
+from .vehicle import VehicleConfig
+from .world import FacilityConfig, load_facility_config, preset
+from .world.config import PRESETS
+
+__all__ = ["TrialConfig", "resolve_facility"]
+
+
+class TrialConfig(StrictModel):
+    """One trial's configuration.
+
+    Attributes
+    ----------
+    facility : str or FacilityConfig, default="default"
+        A preset name (``"default"``: ~100 m of route; ``"small"``: ~35 m,
+        for tests), a path to a facility TOML, or the facility itself.
+    facility_seed : int or None, default=None
+        Seed of the facility's layout; None: the study seed (one facility per
+        study, the same for every trial).
+    vehicle : VehicleConfig
+    haptics : HapticConfig
+    operator : OperatorConfig
+    link : LinkConfig
+        How the condition's delay is split over the control and telemetry links.
+    physics_hz : int, default=360
+        Physics rate, Hz (≥ 200); a multiple of ``log_hz``, ``davs_hz`` and
+        the operator's rate.
+    log_hz : int, default=90
+        Rate of state, command and haptics messages, and of haptic queries (paper IV-B).
+    davs_hz : int, default=10
+        Rate of the viewpoint (paper III-A).
+    timeout_s : float, default=300.0
+        The trial ends here if the target was not reached (flagged, ``timeout`` sync).
+    near_miss_m : float, default=0.1
+        Clearance below which a contact-free moment counts as a near miss, m.
+    flush_interval_s : float, default=1.0
+        MCAP chunks are closed at least this often (simulation time), s.
+    """
+
+    facility: str | FacilityConfig = "default"
+    facility_seed: int | None = None
+    vehicle: VehicleConfig = Field(default_factory=VehicleConfig)
+    haptics: HapticConfig = Field(default_factory=HapticConfig)
+    operator: OperatorConfig = Field(default_factory=OperatorConfig)
+    link: LinkConfig = Field(default_factory=LinkConfig)
+    physics_hz: int = Field(360, ge=200)
+    log_hz: int = Field(90, gt=0)
+    davs_hz: int = Field(10, gt=0)
+    timeout_s: float = Field(300.0, gt=0)
+    near_miss_m: float = Field(0.1, ge=0)
+    flush_interval_s: float = Field(1.0, gt=0)
+
+    @model_validator(mode="after")
+    def _check_rates(self) -> TrialConfig:
+        op = self.operator.rate_hz
+        for name, rate in (("log_hz", self.log_hz), ("davs_hz", self.davs_hz), ("operator.rate_hz", op)):
+            ratio = self.physics_hz / rate
+            if abs(ratio - round(ratio)) > 1e-9:
+                raise ValueError(f"physics_hz ({self.physics_hz}) must be a multiple of {name} ({rate})")
+        return self
+
+
+def resolve_facility(facility: str | FacilityConfig) -> FacilityConfig:
+    """The :class:`FacilityConfig` a ``TrialConfig.facility`` names (preset, TOML path or config)."""
+    if isinstance(facility, FacilityConfig):
+        return facility
+    if facility in PRESETS:
+        return preset(facility)
+    return load_facility_config(Path(facility))

@@ -1,0 +1,222 @@
+"""The flooded industrial facility (paper IV-A): build, query, export.
+
+:func:`build_facility` turns a :class:`~sim.world.config.FacilityConfig` and
+a seed into a :class:`Facility`: solid primitives (walls, floor, roof,
+fills, pipes, beams, tanks, rack posts), the route, and the queries the
+operator and the haptic display need at 90 Hz.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from functools import cached_property
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from nirsflow.io._atomic import atomic_path
+
+from .config import FacilityConfig
+from .layout import _HEADINGS, obstacles, plan_sections, structure
+from .primitives import Primitive, PrimitiveArrays, aabb_distance, ray_hits, signed_distance
+from .route import Route
+
+logger = logging.getLogger(__name__)
+
+_GROUP_CELL = 2.0  # m: queries spread wider than this are split into cells of this size
+_COLOURS = {
+    "wall": (120, 124, 128, 255), "floor": (90, 92, 96, 255), "roof": (90, 92, 96, 255),
+    "floor_fill": (105, 108, 112, 255), "ceiling_fill": (105, 108, 112, 255),
+    "pipe": (176, 112, 54, 255), "beam": (160, 150, 60, 255), "tank": (70, 110, 150, 255),
+    "rack_post": (150, 150, 150, 255),
+}
+
+
+class Facility:
+    """A built facility. Create it with :func:`build_facility`.
+
+    Attributes
+    ----------
+    config : FacilityConfig
+    seed : int
+    primitives : tuple of Primitive
+        The solids; their union is the facility.
+    route : Route
+    route_height : float
+        Height of the route plane above the floor, m.
+    """
+
+    def __init__(self, config: FacilityConfig, seed: int, primitives: tuple[Primitive, ...],
+                 route: Route, route_height: float) -> None:
+        self.config = config
+        self.seed = seed
+        self.primitives = primitives
+        self.route = route
+        self.route_height = route_height
+        self._arrays = PrimitiveArrays.from_primitives(primitives)
+        self._all = np.arange(len(primitives))
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """World bounds of all solids, shape (2, 3), m."""
+        return np.stack([self._arrays.aabb_min.min(0), self._arrays.aabb_max.max(0)])
+
+    # ------------------------------------------------------------------ queries
+    def distance(self, points) -> np.ndarray:
+        """Signed distance from points to the facility.
+
+        Exact for points in the water (the Euclidean distance to the nearest
+        solid surface); negative inside a solid. A broad phase keeps only the
+        primitives that can be nearest: with ``c`` the centre and ``r`` the
+        half diagonal of the query points' bounding box, ``U = sdf(c) + r``
+        bounds the answer for every point (the SDF is 1-Lipschitz), so a
+        primitive whose AABB is farther than ``U`` from the box is skipped.
+        Widely spread queries are split into cells of 2 m first.
+
+        Parameters
+        ----------
+        points : array-like of shape (m, 3)
+            World frame, m.
+
+        Returns
+        -------
+        ndarray of shape (m,)
+            Signed distance, m.
+        """
+        pts = np.asarray(points, float)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ValueError(f"points must have shape (m, 3), got {pts.shape}")
+        if len(pts) == 0:
+            return np.zeros(0)
+        lo, hi = pts.min(0), pts.max(0)
+        if np.all(hi - lo <= _GROUP_CELL):
+            return self._distance_cluster(pts, lo, hi)
+        keys = np.floor(pts / _GROUP_CELL).astype(np.int64)
+        _, inverse = np.unique(keys, axis=0, return_inverse=True)
+        inverse = inverse.ravel()
+        out = np.empty(len(pts))
+        for g in range(inverse.max() + 1):
+            sel = inverse == g
+            sub = pts[sel]
+            out[sel] = self._distance_cluster(sub, sub.min(0), sub.max(0))
+        return out
+
+    def _distance_cluster(self, pts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        arr = self._arrays
+        mid = (lo + hi)[None] / 2
+        upper = signed_distance(mid, arr, self._all).min() + np.linalg.norm(hi - lo) / 2
+        cand = np.nonzero(aabb_distance(lo, hi, arr) <= max(upper, 0.0) + 1e-9)[0]
+        return signed_distance(pts, arr, cand).min(axis=1)
+
+    def raycast(self, origins, directions, max_dist: float = 20.0) -> np.ndarray:
+        """Distance along rays to the first solid (``inf`` if none within ``max_dist``).
+
+        Parameters
+        ----------
+        origins : array-like of shape (m, 3)
+            World frame, m.
+        directions : array-like of shape (m, 3)
+            Need not be unit length; they are normalised.
+        max_dist : float, default=20.0
+            m.
+
+        Returns
+        -------
+        ndarray of shape (m,)
+            Hit distance, m (0 for a ray that starts inside a solid).
+        """
+        o = np.asarray(origins, float)
+        d = np.asarray(directions, float)
+        if o.shape != d.shape or o.ndim != 2 or o.shape[1] != 3:
+            raise ValueError(f"origins and directions must both be (m, 3), got {o.shape}, {d.shape}")
+        norm = np.linalg.norm(d, axis=1, keepdims=True)
+        if np.any(norm == 0):
+            raise ValueError("ray directions must be non-zero")
+        return ray_hits(o, d / norm, self._arrays, float(max_dist))
+
+    # ------------------------------------------------------------------ exports
+    @cached_property
+    def mesh(self) -> trimesh.Trimesh:
+        """All solids as one triangle mesh (concatenated, not boolean-merged).
+
+        For points in the water, the closest point on this mesh is the closest
+        point of the union, so it serves as the reference for :meth:`distance`;
+        surfaces hidden inside overlapping solids are kept (harmless for
+        display).
+        """
+        parts = []
+        for p in self.primitives:
+            tf = np.eye(4)
+            tf[:3, :3] = p.rotation
+            tf[:3, 3] = p.center
+            if p.kind == "box":
+                m = trimesh.creation.box(extents=2 * p.size, transform=tf)
+            else:
+                m = trimesh.creation.cylinder(radius=p.size[0], height=2 * p.size[2],
+                                              sections=32, transform=tf)
+            m.visual.face_colors = _COLOURS.get(p.label, (128, 128, 128, 255))
+            parts.append(m)
+        return trimesh.util.concatenate(parts)
+
+    def mjcf_geoms(self) -> str:
+        """The solids as MJCF ``<geom>`` elements (primitive geoms) for a ``<worldbody>``.
+
+        Facility geoms have ``contype="2" conaffinity="1" group="1"``: they
+        collide with a body whose geoms have ``contype="1" conaffinity="2"``
+        (the vehicle hull) and never with each other.
+        """
+        lines = []
+        for i, p in enumerate(self.primitives):
+            x, y, z, w = Rotation.from_matrix(p.rotation).as_quat()
+            pos = " ".join(f"{v:.6g}" for v in p.center)
+            quat = f"{w:.9g} {x:.9g} {y:.9g} {z:.9g}"
+            size = (" ".join(f"{v:.6g}" for v in p.size) if p.kind == "box"
+                    else f"{p.size[0]:.6g} {p.size[2]:.6g}")
+            rgba = " ".join(f"{c / 255:.3g}" for c in _COLOURS.get(p.label, (128,) * 4))
+            lines.append(f'<geom name="facility_{i}_{p.label}" type="{p.kind}" size="{size}" '
+                         f'pos="{pos}" quat="{quat}" rgba="{rgba}" contype="2" conaffinity="1" '
+                         f'group="1"/>')
+        return "\n".join(lines)
+
+    def to_mjcf_xml(self) -> str:
+        """A complete MJCF model of the facility alone (static geoms in ``<worldbody>``)."""
+        return (f'<mujoco model="facility_{self.config.name}_{self.seed}">\n'
+                f'<option gravity="0 0 0"/>\n<worldbody>\n{self.mjcf_geoms()}\n</worldbody>\n'
+                f'</mujoco>\n')
+
+    def export_glb(self, path: str | os.PathLike) -> None:
+        """Write the facility mesh as binary glTF (GLB), atomically."""
+        with atomic_path(path, suffix=".glb") as tmp:
+            self.mesh.export(tmp, file_type="glb")
+
+
+def build_facility(config: FacilityConfig, seed: int) -> Facility:
+    """Build the facility described by ``config``; the seed draws turns and obstacles.
+
+    Parameters
+    ----------
+    config : FacilityConfig
+    seed : int
+        Same seed and config, same facility (bytes of its MJCF and GLB).
+
+    Returns
+    -------
+    Facility
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x57_0A_1D]))
+    frames = plan_sections(config, rng)
+    z_c = max(f.height for f in frames) / 2
+    prims = structure(config, frames, z_c)
+    for s, f in zip(config.sections, frames, strict=True):
+        prims.extend(obstacles(config, s, f, z_c, rng))
+    plan = [frames[0].start] + [f.start + f.length * f.e for f in frames]
+    centerline = np.array([[p[0], p[1], z_c] for p in plan])
+    e0 = _HEADINGS[frames[0].heading]
+    route = Route(centerline=centerline, start_position=centerline[0].copy(),
+                  start_yaw=float(np.arctan2(e0[1], e0[0])),
+                  target_center=centerline[-1].copy(), target_radius=config.target_radius)
+    logger.debug("facility %s seed %d: %d primitives, route %.1f m", config.name, seed,
+                 len(prims), route.length)
+    return Facility(config, int(seed), tuple(prims), route, z_c)

@@ -1,0 +1,219 @@
+"""Solid primitives of the facility (boxes and cylinders) and their exact geometry.
+
+The facility is the union of convex primitives, so that MuJoCo collides it
+with primitive geoms (it collides meshes only by their convex hull) and so
+that distances and ray hits have closed forms:
+
+* signed distance of a box with half extents ``h`` (local frame):
+  ``q = |p| - h``; ``d = ||max(q, 0)|| + min(max(q_x, q_y, q_z), 0)``;
+* signed distance of a cylinder of radius ``r`` and half length ``l`` along
+  its local z: ``q = (sqrt(p_x² + p_y²) - r, |p_z| - l)``, same formula in 2D;
+* rays against a box: the slab method (Kay & Kajiya 1986); against a
+  cylinder: the quadratic of the infinite cylinder intersected with the slab
+  of the caps.
+
+These are the standard closed forms (e.g. I. Quilez, "distance functions",
+iquilezles.org/articles/distfunctions). The union's distance is the minimum
+over the primitives: exact for points in the water (outside every solid),
+negative inside a solid with a magnitude that is a lower bound of the
+penetration depth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+Kind = Literal["box", "cylinder"]
+
+
+@dataclass(frozen=True)
+class Primitive:
+    """One solid of the facility.
+
+    Attributes
+    ----------
+    kind : {"box", "cylinder"}
+    center : ndarray of shape (3,)
+        Centre in the world frame, m.
+    rotation : ndarray of shape (3, 3)
+        Local-to-world rotation. A cylinder's axis is its local z.
+    size : ndarray of shape (3,)
+        Box: half extents (hx, hy, hz), m. Cylinder: (radius, radius, half length), m.
+    label : str
+        What it is in the facility ("wall", "floor", "pipe", "tank", "beam", ...).
+    """
+
+    kind: Kind
+    center: np.ndarray
+    rotation: np.ndarray
+    size: np.ndarray
+    label: str = "solid"
+
+    def aabb(self) -> np.ndarray:
+        """Axis-aligned bounds, shape (2, 3): min and max corner, m."""
+        if self.kind == "box":
+            half = np.abs(self.rotation) @ self.size
+        else:
+            axis = self.rotation[:, 2]
+            r, length = self.size[0], self.size[2]
+            half = np.abs(axis) * length + r * np.sqrt(np.clip(1.0 - axis**2, 0.0, None))
+        return np.stack([self.center - half, self.center + half])
+
+
+def box(center, half_extents, *, label: str = "box", rotation=None) -> Primitive:
+    """An axis-aligned (or rotated) box from its centre and half extents, m."""
+    rot = np.eye(3) if rotation is None else np.asarray(rotation, float)
+    return Primitive("box", np.asarray(center, float), rot, np.asarray(half_extents, float), label)
+
+
+_AXIS_ROT = {
+    "x": np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]),
+    "y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),
+    "z": np.eye(3),
+}
+
+
+def cylinder(center, radius: float, half_length: float, axis: Literal["x", "y", "z"], *,
+             label: str = "cylinder") -> Primitive:
+    """A cylinder whose axis is the world ``axis``; radius and half length in m."""
+    return Primitive("cylinder", np.asarray(center, float), _AXIS_ROT[axis].copy(),
+                     np.array([radius, radius, half_length], float), label)
+
+
+@dataclass(frozen=True)
+class PrimitiveArrays:
+    """The primitives stacked into arrays for vectorised queries (P primitives)."""
+
+    is_box: np.ndarray  # [P] bool
+    center: np.ndarray  # [P, 3]
+    rotation: np.ndarray  # [P, 3, 3] local-to-world
+    size: np.ndarray  # [P, 3]
+    aabb_min: np.ndarray  # [P, 3]
+    aabb_max: np.ndarray  # [P, 3]
+    axis_aligned_box: np.ndarray = field(repr=False)  # [P] bool: box with identity rotation
+
+    @classmethod
+    def from_primitives(cls, prims: tuple[Primitive, ...]) -> PrimitiveArrays:
+        if not prims:
+            raise ValueError("a facility needs at least one primitive")
+        rot = np.stack([p.rotation for p in prims])
+        is_box = np.array([p.kind == "box" for p in prims])
+        bounds = np.stack([p.aabb() for p in prims])
+        aligned = is_box & np.all(np.abs(rot - np.eye(3)) < 1e-12, axis=(1, 2))
+        return cls(is_box, np.stack([p.center for p in prims]), rot,
+                   np.stack([p.size for p in prims]), bounds[:, 0], bounds[:, 1], aligned)
+
+    def __len__(self) -> int:
+        return len(self.is_box)
+
+
+def signed_distance(points: np.ndarray, arr: PrimitiveArrays, idx: np.ndarray) -> np.ndarray:
+    """Signed distance of each point to each selected primitive.
+
+    Parameters
+    ----------
+    points : ndarray of shape (M, 3)
+        Query points, world frame, m.
+    arr : PrimitiveArrays
+    idx : ndarray of shape (K,) int
+        Which primitives.
+
+    Returns
+    -------
+    ndarray of shape (M, K)
+        Signed distance, m (negative inside the solid).
+    """
+    # local coordinates: R^T (p - c), for every (point, primitive) pair
+    diff = points[:, None, :] - arr.center[idx][None]  # [M, K, 3]
+    rot = arr.rotation[idx]  # [K, 3, 3]
+    local = (diff[..., 0:1] * rot[None, :, 0] + diff[..., 1:2] * rot[None, :, 1]
+             + diff[..., 2:3] * rot[None, :, 2])  # [M, K, 3] = R^T (p - c)
+    size = arr.size[idx]  # [K, 3]
+    is_box = arr.is_box[idx]  # [K]
+    # boxes
+    q = np.abs(local) - size[None]
+    d_box = np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+    # cylinders
+    qr = np.hypot(local[..., 0], local[..., 1]) - size[None, :, 0]
+    qz = np.abs(local[..., 2]) - size[None, :, 2]
+    d_cyl = np.hypot(np.maximum(qr, 0.0), np.maximum(qz, 0.0)) + np.minimum(np.maximum(qr, qz), 0.0)
+    return np.where(is_box[None], d_box, d_cyl)
+
+
+def aabb_distance(lo: np.ndarray, hi: np.ndarray, arr: PrimitiveArrays) -> np.ndarray:
+    """Distance between the box [lo, hi] and every primitive's AABB, shape (P,), m."""
+    gap = np.maximum(np.maximum(arr.aabb_min - hi, lo - arr.aabb_max), 0.0)
+    return np.linalg.norm(gap, axis=1)
+
+
+def ray_hits(origins: np.ndarray, directions: np.ndarray, arr: PrimitiveArrays,
+             max_dist: float) -> np.ndarray:
+    """Distance along each ray to the first solid it meets (``inf`` if none within ``max_dist``).
+
+    Parameters
+    ----------
+    origins, directions : ndarray of shape (M, 3)
+        Ray origins (m) and unit directions, world frame.
+    arr : PrimitiveArrays
+    max_dist : float
+        Longest distance that counts, m.
+
+    Returns
+    -------
+    ndarray of shape (M,)
+        Hit distance, m; 0 for a ray that starts inside a solid.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / directions  # [M, 3]
+        # broad phase: slab test against every AABB, [M, P]
+        t1 = (arr.aabb_min[None] - origins[:, None]) * inv[:, None]
+        t2 = (arr.aabb_max[None] - origins[:, None]) * inv[:, None]
+    t1 = np.nan_to_num(t1, nan=-np.inf)
+    t2 = np.nan_to_num(t2, nan=np.inf)
+    t_near = np.minimum(t1, t2).max(axis=-1)
+    t_far = np.maximum(t1, t2).min(axis=-1)
+    cand = (t_near <= t_far) & (t_far >= 0.0) & (t_near <= max_dist)
+    result = np.full(len(origins), np.inf)
+    ray_i, prim_j = np.nonzero(cand)
+    if ray_i.size == 0:
+        return result
+    t_hit = np.maximum(t_near[ray_i, prim_j], 0.0)
+    exact = ~arr.axis_aligned_box[prim_j]
+    if exact.any():
+        t_hit[exact] = _narrow_phase(origins[ray_i[exact]], directions[ray_i[exact]], arr,
+                                     prim_j[exact])
+    t_hit[t_hit > max_dist] = np.inf
+    np.minimum.at(result, ray_i, t_hit)
+    return result
+
+
+def _narrow_phase(o: np.ndarray, d: np.ndarray, arr: PrimitiveArrays, j: np.ndarray) -> np.ndarray:
+    """Exact ray–primitive hit distance for pairs (o[k], d[k]) vs primitive j[k]; inf if none."""
+    rot = arr.rotation[j]
+    lo = np.einsum("ki,kij->kj", o - arr.center[j], rot)
+    ld = np.einsum("ki,kij->kj", d, rot)
+    size = arr.size[j]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # slab intervals on local x, y, z (box) or z only (cylinder)
+        ta = (-size - lo) / ld
+        tb = (size - lo) / ld
+        inside = np.abs(lo) <= size
+        t_lo = np.where(ld == 0.0, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb))
+        t_hi = np.where(ld == 0.0, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb))
+        # infinite cylinder: |lo_xy + t ld_xy|² = r²
+        a = ld[:, 0] ** 2 + ld[:, 1] ** 2
+        b = 2.0 * (lo[:, 0] * ld[:, 0] + lo[:, 1] * ld[:, 1])
+        c = lo[:, 0] ** 2 + lo[:, 1] ** 2 - size[:, 0] ** 2
+        disc = b * b - 4.0 * a * c
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        c_lo = np.where(a > 0.0, (-b - sq) / (2.0 * a), np.where(c <= 0.0, -np.inf, np.inf))
+        c_hi = np.where(a > 0.0, (-b + sq) / (2.0 * a), np.where(c <= 0.0, np.inf, -np.inf))
+        miss_cyl = (a > 0.0) & (disc < 0.0)
+    is_box = arr.is_box[j]
+    enter = np.where(is_box, t_lo.max(axis=1), np.maximum(t_lo[:, 2], c_lo))
+    leave = np.where(is_box, t_hi.min(axis=1), np.minimum(t_hi[:, 2], c_hi))
+    hit = (enter <= leave) & (leave >= 0.0) & ~(~is_box & miss_cyl)
+    return np.where(hit, np.maximum(enter, 0.0), np.inf)

@@ -1,0 +1,316 @@
+"""Tests for sim.operator: noise, traits, control laws, perception geometry, closed loop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from sim.operator import (
+    Centerline,
+    FirstOrderLag,
+    HapticLaw,
+    MoveAndWait,
+    OperatorConfig,
+    OperatorTraits,
+    OUProcess,
+    PerceptionConfig,
+    PopulationConfig,
+    SyntheticOperator,
+    Telemetry,
+    clearance_from_intensity,
+    crossover_frequency,
+    margins_from_hits,
+    quat_to_matrix,
+    risk_limited_speed,
+    view_rays,
+    yaw_of,
+)
+
+HALF = np.array([0.23, 0.29, 0.13])  # BlueROV2 Heavy frame, half extents (m)
+
+
+class Corridor:
+    """A straight box corridor along +x: walls y = ±w, floor z = −h, ceiling z = +h, end x = L."""
+
+    def __init__(self, w=0.6, h=0.5, length=20.0, back=-1.0):
+        self.w, self.h, self.length, self.back = w, h, length, back
+
+    def raycast(self, origins, dirs, max_dist):
+        o, d = np.asarray(origins, float), np.asarray(dirs, float)
+        best = np.full(len(o), np.inf)
+        planes = [(1, self.w), (1, -self.w), (2, self.h), (2, -self.h), (0, self.length), (0, self.back)]
+        for axis, value in planes:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (value - o[:, axis]) / d[:, axis]
+            t = np.where(t > 0, t, np.inf)
+            best = np.minimum(best, t)
+        return np.where(best <= max_dist, best, np.inf)
+
+
+# --- noise ---------------------------------------------------------------------------
+
+
+def test_ou_stationary_sd_and_autocorrelation_match_theory():
+    rng = np.random.default_rng(1)
+    tau, sigma, dt, n = 2.0, 0.3, 0.05, 200_000
+    ou = OUProcess(rng, sigma, tau_s=tau, size=4)
+    x = np.array([ou.step(dt).copy() for _ in range(n)])  # (n, 4)
+    assert_allclose(x.std(axis=0), sigma, rtol=0.06)
+    lag = int(1.0 / dt)  # 1 s: theory exp(-1/τ)
+    r = [np.corrcoef(x[:-lag, k], x[lag:, k])[0, 1] for k in range(4)]
+    assert_allclose(np.mean(r), math.exp(-1.0 / tau), atol=0.03)
+
+
+def test_ou_statistics_do_not_depend_on_step():
+    for dt in (0.01, 0.5):
+        ou = OUProcess(np.random.default_rng(2), 1.0, tau_s=1.0, size=2000)
+        for _ in range(int(round(3.0 / dt))):
+            ou.step(dt)
+        assert_allclose(ou.value.std(), 1.0, rtol=0.06)
+
+
+# --- traits --------------------------------------------------------------------------
+
+
+def test_traits_same_seed_same_draw_and_population_means():
+    a = OperatorTraits.draw(np.random.default_rng(np.random.SeedSequence([2026, 1])))
+    b = OperatorTraits.draw(np.random.default_rng(np.random.SeedSequence([2026, 1])))
+    c = OperatorTraits.draw(np.random.default_rng(np.random.SeedSequence([2026, 2])))
+    assert a == b and a != c
+    rng = np.random.default_rng(3)
+    cfg = PopulationConfig()
+    draws = [OperatorTraits.draw(rng, cfg) for _ in range(8000)]
+    rt = np.array([d.reaction_time_s for d in draws])
+    assert_allclose(rt.mean(), cfg.reaction_time_s, rtol=0.02)
+    assert_allclose(np.mean([d.skill for d in draws]), 1.0, rtol=0.02)
+    assert_allclose(np.std(np.log(rt)), cfg.reaction_time_sd, rtol=0.05)
+    assert all(d.haptic_reaction_time_s < d.reaction_time_s for d in draws)
+
+
+# --- control laws --------------------------------------------------------------------
+
+
+def test_crossover_frequency_keeps_phase_margin():
+    # phase of ωc·e^(−jωτ)/(jω) at ω = ωc is −π/2 − ωc·τ; margin = π − that magnitude
+    for tau in (0.3, 0.8, 1.5):
+        wc = crossover_frequency(tau, phase_margin_deg=50, min_rad_s=0.0, max_rad_s=100.0)
+        phase = -math.pi / 2 - wc * tau
+        assert_allclose(math.degrees(math.pi + phase), 50.0)
+    assert crossover_frequency(0.01, phase_margin_deg=50, min_rad_s=0.3, max_rad_s=3.0) == 3.0
+    assert crossover_frequency(100.0, phase_margin_deg=50, min_rad_s=0.3, max_rad_s=3.0) == 0.3
+
+
+def test_risk_limited_speed():
+    v = risk_limited_speed(1.15, latency_s=0.5, stop_margin_m=0.15)
+    assert_allclose(v * 0.5, 1.0)
+    assert risk_limited_speed(0.1, latency_s=0.5, stop_margin_m=0.15) == 0.0
+    assert risk_limited_speed(math.inf, latency_s=0.5, stop_margin_m=0.15) == math.inf
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.05, 0.2])
+def test_first_order_lag_step_response_is_exact(dt):
+    lag = FirstOrderLag(0.1, 1)
+    n = int(round(0.4 / dt))
+    for _ in range(n):
+        y = lag.step(np.ones(1), dt)
+    assert_allclose(y[0], 1 - math.exp(-n * dt / 0.1), rtol=1e-12)
+
+
+def test_move_and_wait_cycle():
+    mw = MoveAndWait(1.3, min_latency_s=0.9, settle_s=0.3)
+    phases = [mw.update(k * 0.01, tight=True) for k in range(800)]
+    # wait 1.6 s, move 1.3 s, wait 1.6 s, move ...
+    assert phases[0] == "wait" and phases[150] == "wait"
+    assert phases[170] == "move" and phases[280] == "move"
+    assert phases[300] == "wait"
+    assert mw.n_moves == 3
+    assert mw.update(8.5, tight=False) in ("move", "wait")
+    off = MoveAndWait(0.5, min_latency_s=0.9, settle_s=0.3)
+    assert off.update(0.0, tight=True) == "continuous"
+
+
+# --- perception geometry -------------------------------------------------------------
+
+
+def test_quaternion_helpers_against_a_known_rotation():
+    q = [0, 0, math.sin(math.pi / 4), math.cos(math.pi / 4)]  # 90° about z
+    assert_allclose(quat_to_matrix(q) @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+    assert_allclose(yaw_of(q), math.pi / 2)
+
+
+def test_view_rays_fill_the_field_of_view():
+    cfg = PerceptionConfig(hfov_deg=80, vfov_deg=60, rays_h=9, rays_v=3)
+    r = view_rays(cfg)
+    assert r.shape == (27, 3)
+    assert_allclose(np.linalg.norm(r, axis=1), 1.0)
+    az = np.degrees(np.arctan2(r[:, 1], r[:, 0]))
+    el = np.degrees(np.arcsin(r[:, 2]))
+    assert az.min() == pytest.approx(-40) and az.max() == pytest.approx(40)
+    assert el.min() == pytest.approx(-30) and el.max() == pytest.approx(30)
+    exo = view_rays(PerceptionConfig(hfov_deg=360, vfov_deg=180, rays_h=12, rays_v=3))
+    assert exo.shape == (14, 3)  # ring of 12 + the two poles
+
+
+def test_margins_from_rays_in_a_corridor():
+    # vehicle centred in a 1.2 m wide, 1.0 m high corridor, wall 3 m ahead
+    c = Corridor(w=0.6, h=0.5, length=3.0, back=-2.0)
+    dirs = view_rays(PerceptionConfig(hfov_deg=360, vfov_deg=180, rays_h=16, rays_v=5))
+    r = c.raycast(np.zeros((len(dirs), 3)), dirs, 10.0)
+    m = margins_from_hits(r[:, None] * dirs, HALF)
+    assert_allclose(m, [3 - 0.23, 2 - 0.23, 0.6 - 0.29, 0.6 - 0.29, 0.5 - 0.13, 0.5 - 0.13])
+
+
+def test_margins_none_seen_is_inf():
+    assert np.all(np.isinf(margins_from_hits(np.full((4, 3), np.nan), HALF)))
+
+
+@settings(max_examples=100, deadline=None)
+@given(d=st.floats(0.05, 0.5), gamma=st.floats(1.1, 4.0))
+def test_clearance_from_intensity_inverts_the_paper_law(d, gamma):
+    i_max, d_thresh, d_min = 1.0, 0.5, 0.05
+    phi = float(d_min <= d <= d_thresh)
+    intensity = i_max * phi * ((d_thresh - d) / (d_thresh - d_min)) ** gamma
+    got = clearance_from_intensity(
+        np.array([intensity]), i_max=i_max, d_thresh=d_thresh, d_min=d_min, gamma=gamma
+    )[0]
+    if intensity > 0:
+        assert got == pytest.approx(d, abs=1e-9)
+    else:
+        assert got == math.inf
+
+
+# --- centerline ----------------------------------------------------------------------
+
+
+def test_centerline_distance_matches_shapely():
+    rng = np.random.default_rng(4)
+    pts = np.c_[np.cumsum(rng.uniform(0.5, 2, (12, 2)), axis=0), np.zeros(12)]
+    line = Centerline(pts)
+    q = np.c_[rng.uniform(-2, 20, (200, 2)), np.zeros(200)]
+    ref = shapely.distance(shapely.LineString(pts[:, :2]), shapely.points(q[:, :2]))
+    assert_allclose(line.distance(q), ref, atol=1e-12)
+    assert_allclose(line.length, shapely.LineString(pts[:, :2]).length)
+
+
+def test_centerline_projection_and_arc_length():
+    line = Centerline([[0, 0, 0], [10, 0, 0], [10, 5, 0]])
+    p = line.project([4, 0.3, -0.2])
+    assert p.s == pytest.approx(4.0)
+    assert_allclose(p.offset, [0, 0.3, -0.2])
+    assert_allclose(line.point_at(12), [10, 2, 0])
+    assert_allclose(line.tangent_at(12), [0, 1, 0])
+
+
+# --- the operator in a corridor (kinematic vehicle) ----------------------------------
+
+
+def _fly(modality, delay, seed=0, walls=0.6, t_end=40.0):
+    """A kinematic vehicle driven by the operator down a 20 m corridor; returns stats."""
+    cfg = OperatorConfig()
+    rng = np.random.default_rng(seed)
+    facility = Corridor(w=walls, h=0.5, length=22.0)
+    route = Centerline([[0, 0, 0], [20, 0, 0]])
+    dirs8 = np.array(
+        [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1], [0.7, 0.7, 0], [0.7, -0.7, 0]]
+    )
+    law = HapticLaw(dirs8 / np.linalg.norm(dirs8, axis=1)[:, None], 1.0, 0.5, 0.05, 2.0)
+    op = SyntheticOperator(
+        modality, facility, route, target_center=[20, 0, 0], config=cfg,
+        traits=OperatorTraits(), rng=rng, round_trip_s=delay, half_extents=HALF,
+        camera_offset=[0.2, 0, 0], haptic=law,
+    )
+    dt = 1 / cfg.rate_hz
+    pos, yaw, vel = np.array([0.0, 0.25, 0.0]), 0.0, np.zeros(3)
+    from sim.link import DelayLine
+
+    up, down = DelayLine(delay / 2), DelayLine(delay / 2)
+    min_gap, t = np.inf, 0.0
+    for k in range(int(t_end / dt)):
+        t_ns = round(k * dt * 1e9)
+        q = [0, 0, math.sin(yaw / 2), math.cos(yaw / 2)]
+        gap = walls - abs(pos[1]) - HALF[1]
+        min_gap = min(min_gap, gap)
+        rel = np.clip((0.5 - np.array([0.6 - pos[1] - HALF[1], 0.6 + pos[1] - HALF[1]])) / 0.45, 0, 1) ** 2
+        intensity = np.zeros(8)
+        intensity[2:4] = rel
+        down.send(t_ns, Telemetry(t_ns, pos.copy(), np.array(q), vel.copy(), 0.0, gap <= 0, intensity))
+        tel = down.receive(t_ns)
+        cmd = op.update(t_ns, tel, None if tel is None else tel.intensity)
+        up.send(t_ns, cmd)
+        applied = up.receive(t_ns)
+        if applied is None:
+            applied = np.zeros(4)
+        c, s = math.cos(yaw), math.sin(yaw)
+        v_body = np.array([1.5 * applied[0], 1.0 * applied[1], 1.0 * applied[2]])
+        vel = np.array([c * v_body[0] - s * v_body[1], s * v_body[0] + c * v_body[1], v_body[2]])
+        pos = pos + vel * dt
+        yaw += 1.5 * applied[3] * dt
+        t = (k + 1) * dt
+        if np.linalg.norm(pos - [20, 0, 0]) < 0.75:
+            break
+    return t, min_gap
+
+
+@pytest.mark.parametrize("modality", ["egocentric", "haptic", "exocentric"])
+def test_operator_reaches_the_end_of_a_corridor(modality):
+    t, min_gap = _fly(modality, 0.0)
+    assert t < 35.0  # ~19 m at up to 1 m/s
+    assert min_gap > 0.0
+
+
+def test_large_delay_slows_the_operator_down():
+    t0, _ = _fly("egocentric", 0.0, walls=0.5)
+    t1, _ = _fly("egocentric", 1.0, walls=0.5)
+    assert t1 > t0 * 1.1
+
+
+# --- placeholder exocentric camera ---------------------------------------------------
+
+
+class _Open:
+    def raycast(self, origins, dirs, max_dist):
+        return np.full(len(origins), np.inf)
+
+
+class _Blocked:
+    def raycast(self, origins, dirs, max_dist):
+        return np.full(len(origins), 0.1)
+
+
+@pytest.mark.parametrize("target", [[1, 2, 3], [0, 0, 5], [0, 0, -5], [-3, 0.1, 0]])
+def test_look_at_points_camera_x_at_the_target(target):
+    from sim.operator.exo_view import look_at_quaternion
+
+    q = look_at_quaternion([0, 0, 0], target)
+    R = quat_to_matrix(q)
+    t = np.asarray(target, float)
+    assert_allclose(R[:, 0], t / np.linalg.norm(t), atol=1e-12)
+    assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+
+
+def test_chase_camera_sits_at_the_paper_radius_and_reports_occlusion():
+    from sim.operator.exo_view import ChaseCamera
+
+    cam = ChaseCamera(_Open(), HALF)
+    for _ in range(50):  # EMA converges onto the ideal pose
+        pos, q, cost = cam.update([1.0, 2.0, 0.5], 0.0)
+    assert np.linalg.norm(pos - [1.0, 2.0, 0.5]) == pytest.approx(1.7, abs=1e-6)
+    assert pos[0] < 1.0 and pos[2] > 0.5  # behind and above
+    assert cost["occlusion"] == 0.0 and cost["distance"] == pytest.approx(0.0, abs=1e-9)
+    assert cost["total"] == pytest.approx(
+        cost["occlusion"] - 0.3 * cost["entropy"] + 0.8 * cost["smoothness"] + 0.5 * cost["distance"]
+    )
+    _, _, blocked = ChaseCamera(_Blocked(), HALF).update([0, 0, 0], 0.0)
+    assert blocked["occlusion"] == 1.0
+    # EMA: after a jump, the camera covers α_s = 0.3 of the way in one update
+    before = cam.position.copy()
+    pos2, _, cost2 = cam.update([1.0, 3.0, 0.5], 0.0)
+    assert_allclose(pos2 - before, 0.3 * np.array([0, 1.0, 0]), atol=1e-9)
+    assert cost2["smoothness"] == pytest.approx(0.09 / 1.7**2)

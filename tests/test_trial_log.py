@@ -1,0 +1,170 @@
+"""MCAP trial log: schemas, writer, reader, recovery of a cut log."""
+
+from __future__ import annotations
+
+import json
+import logging
+
+import numpy as np
+import pytest
+from jsonschema import Draft202012Validator
+from mcap.reader import make_reader
+from numpy.testing import assert_allclose, assert_array_equal
+
+from nirsflow.errors import UserError
+from nirsflow.io.schemas import SCHEMAS, TOPICS
+from nirsflow.io.trial_log import TrialLogWriter, read_trial_log
+
+ROUTE = {"centerline": [[0.0, 0.0, -1.0], [4.0, 0.0, -1.0], [4.0, 3.0, -1.0]],
+         "target": {"center": [4.0, 3.0, -1.0], "radius": 0.5}}
+TRIAL = {"participant": "sub-01", "modality": "haptic", "delay": 0.5, "run": 3,
+         "seeds": [1, 2, 3], "software_version": "0.1.0", "config_hash": "abc",
+         "delay_split": {"control": 0.5, "telemetry": 0.5}}
+RATE = 90
+
+
+def _write(path, seconds: float, *, close: bool = True, t0_ns: int = 5_000_000_000):
+    """A log with known content; returns the writer and what it wrote."""
+    n = int(seconds * RATE)
+    t_ns = t0_ns + (np.arange(n) * 1_000_000_000) // RATE
+    rng = np.random.default_rng(0)
+    pos = np.cumsum(rng.normal(0, 0.01, (n, 3)), axis=0)
+    quat = rng.normal(size=(n, 4))
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    coll = (np.arange(n) // 45) % 3 == 1
+    clear = np.where(np.arange(n) % 7 == 0, np.inf, rng.uniform(0, 2, n))
+    w = TrialLogWriter(path, trial=TRIAL, route=ROUTE)
+    w.sync(int(t_ns[0]), "trial_start", "go")
+    for i in range(n):
+        t = int(t_ns[i])
+        w.state(t, position=pos[i], orientation=quat[i], linear_velocity=pos[i] * 2,
+                angular_velocity=pos[i] * 3, in_collision=bool(coll[i]), min_clearance=clear[i])
+        w.command(t, issued={"surge": 0.1 * i, "sway": 1.0, "heave": -1.0, "yaw": 0.0},
+                  applied={"surge": 0.1 * i - 1, "sway": 0.5, "heave": 0.0, "yaw": 0.25})
+        w.haptics(t, clearance=[clear[i], 1.0, 2.0], intensity=[0.0, 0.5, i / n])
+        if i % 9 == 0:
+            w.viewpoint(t, position=pos[i] + 1, orientation=quat[i], candidates=64,
+                        cost={"occlusion": 0.1, "entropy": 0.2, "smoothness": 0.3,
+                              "distance": 0.4, "total": float(i)})
+            w.image(t, camera="exo", jpeg=b"\xff\xd8\xff\xe0 fake jpeg")
+        if i == 0:
+            w.scene(t, vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0]], faces=[[0, 1, 2]],
+                    centerline=ROUTE["centerline"])
+    w.sync(int(t_ns[-1]), "target_reached")
+    if close:
+        w.close()
+    return w, {"t": t_ns / 1e9, "pos": pos, "quat": quat, "coll": coll, "clear": clear}
+
+
+def test_write_then_read(tmp_path):
+    path = tmp_path / "run.mcap"
+    _, ref = _write(path, 3.0)
+    log = read_trial_log(path)
+    assert not log.truncated
+    assert log.trial == TRIAL
+    assert_allclose(log.route["centerline"], ROUTE["centerline"])
+    assert_allclose(log.route["target"]["center"], [4, 3, -1])
+    assert log.route["target"]["radius"] == 0.5
+    s = log.state
+    assert_allclose(s.t, ref["t"], rtol=0, atol=1e-9)
+    assert_allclose(s.position, ref["pos"])
+    assert_allclose(s.orientation, ref["quat"])
+    assert_allclose(s.linear_velocity, ref["pos"] * 2)
+    assert_allclose(s.angular_velocity, ref["pos"] * 3)
+    assert_array_equal(s.in_collision, ref["coll"])
+    assert_array_equal(s.min_clearance, ref["clear"])  # inf survives as null
+    n = len(ref["t"])
+    assert log.command.issued.shape == (n, 4)
+    assert_allclose(log.command.issued[:, 0], 0.1 * np.arange(n))
+    assert_allclose(log.command.applied[5], [0.5 - 1, 0.5, 0.0, 0.25])
+    assert log.haptics.clearance.shape == (n, 3)
+    assert_array_equal(log.haptics.clearance[:, 0], ref["clear"])
+    assert_allclose(log.haptics.intensity[:, 2], np.arange(n) / n)
+    assert_allclose(log.viewpoint.cost_total, np.arange(0, n, 9))
+    assert_allclose(log.viewpoint.position, ref["pos"][::9] + 1)
+    assert list(log.sync.event) == ["trial_start", "target_reached"]
+    assert log.sync.detail[0] == "go"
+    assert_allclose(log.sync.t, [5.0, ref["t"][-1]])
+    with pytest.raises(ValueError):
+        log.state.position[0, 0] = 1.0  # read-only arrays
+
+
+def test_schemas_are_valid_and_every_message_validates(tmp_path):
+    for schema in SCHEMAS.values():
+        Draft202012Validator.check_schema(schema)
+    path = tmp_path / "run.mcap"
+    _write(path, 1.5)
+    seen = set()
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+        for schema, channel, message in reader.iter_messages():
+            assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
+            assert schema.name == TOPICS[channel.topic]
+            Draft202012Validator(json.loads(schema.data)).validate(json.loads(message.data))
+            seen.add(channel.topic)
+    assert seen == set(TOPICS) - {"/camera/ego/image"}
+
+
+def test_schemas_reject_wrong_messages():
+    v = Draft202012Validator(SCHEMAS["nirsflow.SyncTag"])
+    ok = {"timestamp": {"sec": 1, "nsec": 2}, "event": "timeout", "detail": ""}
+    assert v.is_valid(ok)
+    assert not v.is_valid({**ok, "event": "lunch"})
+    assert not v.is_valid({**ok, "timestamp": {"sec": 1, "nsec": 1_000_000_000}})
+
+
+def test_killed_writer_loses_at_most_one_second(tmp_path, caplog):
+    path = tmp_path / "killed.mcap"
+    w, ref = _write(path, 10.5, close=False)  # never closed: as if the process died
+    try:
+        with caplog.at_level(logging.WARNING):
+            log = read_trial_log(path)
+    finally:
+        w.close()
+    assert log.truncated
+    assert "cut short" in caplog.text
+    n = len(log.state.t)
+    assert ref["t"][-1] - log.state.t[-1] <= 1.0
+    assert_allclose(log.state.position, ref["pos"][:n])  # an exact prefix
+    assert log.sync.event.iloc[0] == "trial_start"
+
+
+def test_cut_bytes_are_recovered(tmp_path, caplog):
+    path = tmp_path / "full.mcap"
+    _, ref = _write(path, 4.0)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    with caplog.at_level(logging.WARNING):
+        log = read_trial_log(cut)
+    assert log.truncated and "cut short" in caplog.text
+    n = len(log.state.t)
+    assert 0 < n < len(ref["t"])
+    assert_allclose(log.state.position, ref["pos"][:n])
+    assert log.trial == TRIAL  # metadata precedes the chunks
+
+
+@pytest.mark.parametrize("content", [b"", b"hello, not mcap" * 10, b"\x89MCAP0\r"])
+def test_unreadable_file_is_user_error(tmp_path, content):
+    path = tmp_path / "bad.mcap"
+    path.write_bytes(content)
+    with pytest.raises(UserError):
+        read_trial_log(path)
+    with pytest.raises(UserError, match="not found"):
+        read_trial_log(tmp_path / "missing.mcap")
+
+
+def test_writer_rejects_bad_input(tmp_path):
+    with TrialLogWriter(tmp_path / "x.mcap", trial=TRIAL, route=ROUTE) as w:
+        with pytest.raises(ValueError, match="unknown sync event"):
+            w.sync(0, "lunch")
+        with pytest.raises(ValueError):
+            w.state(0, position=[np.nan, 0, 0], orientation=[0, 0, 0, 1],
+                    linear_velocity=[0, 0, 0], angular_velocity=[0, 0, 0],
+                    in_collision=False, min_clearance=1.0)
+        with pytest.raises(ValueError, match="t_ns"):
+            w.sync(-1, "timeout")
+    with pytest.raises(ValueError, match="centerline"):
+        TrialLogWriter(tmp_path / "y.mcap", trial=TRIAL, route={"centerline": [[0, 0, 0]]})
