@@ -13,7 +13,9 @@ The reference chain is what a user of MNE would write for the same work:
 ``beer_lambert_law(ppf=6)``. MNE has no wavelet motion correction, so the
 like-for-like ratio uses ``motion.method = "tddr"``; the paper's pipeline
 (wavelet) is timed too. Each figure is the best of ``--repeat`` runs, in the
-same process. Ratio = ours / MNE (below 1: ours is faster).
+same process. Ratio = ours / MNE (below 1: ours is faster). Most of the MNE
+chain's time is mne-nirs' ``peak_power`` (a Python loop over windows and pairs);
+the second ratio leaves PSP out of the MNE chain (ours still computes it).
 """
 
 from __future__ import annotations
@@ -38,8 +40,8 @@ from nirsflow.preprocess import preprocess  # noqa: E402
 REAL = ROOT.parent / "shared" / "data" / "real-fnirs" / "snirf" / "snirfsamples_neuro_run01.snirf"
 
 
-def mne_chain(raw: mne.io.BaseRaw) -> mne.io.BaseRaw:
-    """The same steps with MNE and MNE-NIRS calls."""
+def mne_chain(raw: mne.io.BaseRaw, *, psp: bool = True) -> mne.io.BaseRaw:
+    """The same steps with MNE and MNE-NIRS calls (``psp=False``: without mne-nirs' PSP)."""
     from mne.preprocessing.nirs import (
         beer_lambert_law,
         optical_density,
@@ -50,7 +52,8 @@ def mne_chain(raw: mne.io.BaseRaw) -> mne.io.BaseRaw:
 
     od = optical_density(raw, verbose="error")
     sci = scalp_coupling_index(od, verbose="error")
-    peak_power(od, time_window=10, threshold=0.1, verbose="error")
+    if psp:
+        peak_power(od, time_window=10, threshold=0.1, verbose="error")
     od.info["bads"] = [name for name, s in zip(od.ch_names, sci) if s < 0.5]
     od = temporal_derivative_distribution_repair(od, verbose="error")
     od.filter(
@@ -80,12 +83,19 @@ def main(argv: list[str] | None = None) -> int:
         "neuro_run01 (399 s, 20 Hz, 9 pairs)": read_raw(REAL),
         "synthetic (2400 s, 10 Hz, 56 pairs)": synthetic_session()[0],
     }
-    print(f"{'input':<38} {'MNE s':>8} {'ours tddr s':>12} {'ratio':>6} {'ours wavelet s':>15}")
+    print(
+        f"{'input':<38} {'MNE s':>7} {'ours tddr s':>11} {'ratio':>6}"
+        f" {'MNE no-PSP s':>12} {'ratio':>6} {'ours wavelet s':>14}"
+    )
     for label, raw in inputs.items():
         t_mne = best_of(lambda raw=raw: mne_chain(raw), args.repeat)
+        t_nopsp = best_of(lambda raw=raw: mne_chain(raw, psp=False), args.repeat)
         t_ours = best_of(lambda raw=raw: preprocess(raw, tddr), args.repeat)
         t_wav = best_of(lambda raw=raw: preprocess(raw, paper), args.repeat)
-        print(f"{label:<38} {t_mne:8.3f} {t_ours:12.3f} {t_ours / t_mne:6.2f} {t_wav:15.3f}")
+        print(
+            f"{label:<38} {t_mne:7.3f} {t_ours:11.3f} {t_ours / t_mne:6.2f}"
+            f" {t_nopsp:12.3f} {t_ours / t_nopsp:6.2f} {t_wav:14.3f}"
+        )
     check = inputs["synthetic (2400 s, 10 Hz, 56 pairs)"]
     ours = preprocess(check, tddr).haemo.get_data()
     ref = mne_chain(check).get_data()

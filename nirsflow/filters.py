@@ -87,7 +87,9 @@ def bandpass(
         )
     if l_freq is not None and h_freq is not None and not l_freq < h_freq:
         raise UserError(f"l_freq {l_freq} Hz must be below h_freq {h_freq} Hz")
-    transitions = [t for f, t in ((l_freq, l_trans_bandwidth), (h_freq, h_trans_bandwidth)) if f is not None]
+    transitions = [
+        t for f, t in ((l_freq, l_trans_bandwidth), (h_freq, h_trans_bandwidth)) if f is not None
+    ]
     filter_s = _HAMMING_LENGTH_FACTOR / min(transitions)
     duration_s = raw.n_times / raw.info["sfreq"]
     if duration_s < filter_s:

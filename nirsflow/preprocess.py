@@ -287,7 +287,8 @@ def write_result(result: PreprocessResult, out_dir: str | os.PathLike) -> Path:
     Raises
     ------
     UserError
-        If ``out_dir`` exists and holds files other than these (it would be replaced).
+        If ``out_dir`` exists and holds files other than these (it would be
+        replaced), or cannot be written (nothing is left behind).
     """
     from mne_nirs.io import write_raw_snirf
 
@@ -308,14 +309,21 @@ def write_result(result: PreprocessResult, out_dir: str | os.PathLike) -> Path:
             haemo.set_meas_date(datetime(2000, 1, 1, tzinfo=UTC))
         if not haemo.info.get("subject_info"):
             haemo.info["subject_info"] = {"his_id": "unknown"}
-    with atomic_dir(out_dir) as tmp:
-        write_raw_snirf(haemo, str(tmp / "haemo.snirf"))
-        result.qc.to_csv(tmp / "qc.csv", index=False, float_format="%.6g")
-        _channels_table(result).to_csv(tmp / "channels.tsv", sep="\t", index=False, na_rep="n/a")
-        (tmp / "summary.txt").write_text(result.summary_text(), encoding="utf-8")
-        (tmp / "summary.json").write_text(
-            json.dumps(result.summary, indent=2, sort_keys=False) + "\n", encoding="utf-8"
-        )
+    try:
+        with atomic_dir(out_dir) as tmp:
+            write_raw_snirf(haemo, str(tmp / "haemo.snirf"))
+            result.qc.to_csv(tmp / "qc.csv", index=False, float_format="%.6g")
+            _channels_table(result).to_csv(tmp / "channels.tsv", sep="\t", index=False, na_rep="n/a")
+            (tmp / "summary.txt").write_text(result.summary_text(), encoding="utf-8")
+            (tmp / "summary.json").write_text(
+                json.dumps(result.summary, indent=2, sort_keys=False) + "\n", encoding="utf-8"
+            )
+    except OSError as err:
+        raise UserError(
+            f"cannot write the output ({err.strerror or err})",
+            path=out_dir,
+            hint="check that the folder is writable and the disk has space",
+        ) from None
     return out_dir
 
 

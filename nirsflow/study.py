@@ -133,7 +133,7 @@ def analyse_participant(participant: Participant, roi_map: dict, config: Analysi
 
     trials, _ = participant_trials(participant)  # first: cheap, and fails fast on bad logs
     raw = read_raw(participant.snirf)
-    pre = preprocess(raw, preprocess_config_for(config.preprocess, config.glm))
+    pre = preprocess(raw, preprocess_config_for(config.glm, config.preprocess))
     events = participant.events[["onset", "duration"]].assign(
         trial_type=[f"{m}/{d:g}" for m, d in zip(participant.events.modality,
                                                    participant.events.delay)])
@@ -289,9 +289,9 @@ def analyse_study(study: Study | str | os.PathLike, out: str | os.PathLike, *,
     tests = run_tests(measures, config.stats)
 
     with atomic_dir(out) as tmp:
-        write_tables(measures, tests, tmp / "tables")
+        write_tables(measures, tests, tmp / "tables", config=config.stats)
         trials.to_csv(tmp / "tables" / "trials.csv", index=False)
-        write_figures(measures, tests, tmp / "figures")
+        write_figures(measures, tests, tmp / "figures", config=config.stats)
         for r in results:
             _write_participant(r, tmp / "participants" / r.id)
         atomic_write_text(tmp / "config.json", json.dumps({

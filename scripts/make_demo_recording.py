@@ -20,6 +20,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from _synthetic_session import synthetic_session  # noqa: E402
 
+#: The demo recording's parameters (``synthetic_session`` keywords, besides the seed).
+DEMO = {"duration_s": 300.0, "sfreq": 10.0, "n_long": 14, "n_short": 2, "n_poor": 2}
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -31,9 +34,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from nirsflow.io import atomic_path
 
-    raw, truth = synthetic_session(
-        duration_s=300.0, sfreq=10.0, n_long=14, n_short=2, n_poor=2, seed=args.seed
-    )
+    raw, truth = synthetic_session(**DEMO, seed=args.seed)
     with atomic_path(args.out, suffix=".snirf") as tmp:
         write_raw_snirf(raw, str(tmp))
     print(

@@ -42,7 +42,14 @@ from nirsflow.io.trial_log import TrialLogWriter
 
 from .haptics import HapticDisplay
 from .link import DelayLine, link_delays, seconds_to_ns
-from .operator import Centerline, HapticLaw, OperatorTraits, SyntheticOperator, Telemetry
+from .operator import (
+    Centerline,
+    HapticLaw,
+    OperatorTraits,
+    SyntheticOperator,
+    Telemetry,
+    learn_stick_map,
+)
 from .operator.exo_view import ChaseCamera
 from .operator.perception import yaw_of
 from .trial_config import TrialConfig, resolve_facility
@@ -143,12 +150,10 @@ def run_trial(
     )
 
     control_s, telemetry_s = link_delays(spec.delay_s, cfg.link)
-    vehicle = Vehicle(facility, cfg.vehicle)
+    vehicle = Vehicle(facility, cfg.vehicle, physics_hz=cfg.physics_hz)
     vehicle.reset(route.start_position, route.start_yaw)
     display = HapticDisplay(facility, cfg.haptics)
-    half = 0.5 * np.array(
-        [facility_cfg.envelope.length, facility_cfg.envelope.width, facility_cfg.envelope.height]
-    )
+    half = 0.5 * np.asarray(cfg.vehicle.hull_size, float)  # the vehicle's box, m
     law = HapticLaw(
         directions=np.asarray(display.sector_directions, float),
         i_max=cfg.haptics.i_max,
@@ -168,6 +173,7 @@ def run_trial(
         half_extents=half,
         camera_offset=[half[0], 0.0, 0.0],
         haptic=law,
+        stick=learn_stick_map(vehicle),
     )
     haptic_suit = spec.modality == "haptic"
     through = cfg.haptics.through_telemetry_delay
@@ -230,6 +236,7 @@ def run_trial(
 
         bar = tqdm(total=round(cfg.timeout_s), unit="sim s", desc=f"{spec.modality} {spec.delay_s:g} s")
 
+    v2h = f"visual_to_haptic_latency_ms={1e3 * trial_meta['visual_to_haptic_latency_s']:.1f}"
     writer = TrialLogWriter(out, trial=trial_meta, route=route_meta, flush_interval_s=cfg.flush_interval_s)
     try:
         mesh = facility.mesh
@@ -239,11 +246,12 @@ def run_trial(
         while True:
             t_ns = t_of(k)
             log_ns = onset_ns + t_ns
-            # --- 90 Hz: state, haptics, telemetry, log
-            if k % log_every == 0:
+            is_log = k % log_every == 0
+            # --- 90 Hz: state and haptic query at the vehicle, telemetry out
+            if is_log:
                 state = vehicle.state()
                 clearance, intensity = display.query(state)
-                clearance = np.asarray(clearance, float)
+                clearance = np.maximum(np.asarray(clearance, float), 0.0)  # contact: 0
                 intensity = np.asarray(intensity, float)
                 position = np.asarray(state.position, float)
                 orientation = np.asarray(state.orientation, float)
@@ -256,6 +264,16 @@ def run_trial(
                     ),
                 )
                 cues.send(t_ns, intensity)
+            # --- operator: what the links deliver now → a command into the control link
+            if k % op_every == 0:
+                tel = telemetry.receive(t_ns)
+                felt_now = cues.receive(t_ns) if haptic_suit else None
+                issued = operator.update(t_ns, tel, felt_now)
+                issued_log.append(issued)
+                control.send(t_ns, issued)
+            applied = control.receive(t_ns)
+            # --- 90 Hz: log, events, end of trial
+            if is_log:
                 felt = cues.receive(t_ns) if haptic_suit else np.zeros(n_act)
                 min_clear = float(np.min(clearance)) if clearance.size else math.inf
                 writer.state(
@@ -270,10 +288,7 @@ def run_trial(
                 buzzing = bool(np.any(felt > 0))
                 if buzzing and not was_buzzing:
                     active = ",".join(str(i) for i in np.flatnonzero(felt > 0))
-                    writer.sync(
-                        log_ns, "haptic_onset",
-                        f"actuators={active} visual_to_haptic_latency_ms={1e3 * trial_meta['visual_to_haptic_latency_s']:.1f}",
-                    )
+                    writer.sync(log_ns, "haptic_onset", f"actuators={active} {v2h}")
                 was_contact, was_buzzing = contact, buzzing
                 positions.append(position)
                 contacts.append(contact)
@@ -286,16 +301,9 @@ def run_trial(
                     timed_out = True
                     writer.sync(log_ns, "timeout", f"after {cfg.timeout_s:g}s")
                     break
-                if bar is not None and k % P == 0:
+                if bar is not None and k % P == 0 and k > 0:
                     bar.update(1)
-            # --- operator
-            if k % op_every == 0:
-                tel = telemetry.receive(t_ns)
-                felt_now = cues.receive(t_ns) if haptic_suit else None
-                issued = operator.update(t_ns, tel, felt_now)
-                issued_log.append(issued)
-                control.send(t_ns, issued)
-            # --- viewpoint placeholder
+            # --- 10 Hz: viewpoint placeholder on the telemetry the station has
             if camera is not None and k % davs_every == 0:
                 tel = telemetry.receive(t_ns)
                 if tel is not None:
@@ -304,19 +312,18 @@ def run_trial(
                     writer.viewpoint(log_ns, position=cam_p, orientation=cam_q, cost=cost, candidates=1)
                     if first:
                         writer.sync(log_ns, "viewpoint_change", "placeholder chase camera")
-            # --- physics up to the next log tick, split where the control link delivers
-            k_next = (k // log_every + 1) * log_every
-            if op_every < log_every:
-                k_next = min(k_next, (k // op_every + 1) * op_every)
-            if camera is not None:
-                k_next = min(k_next, (k // davs_every + 1) * davs_every)
+            # --- physics up to the next tick that has work, split where the control link delivers
+            k_next = min(
+                (k // log_every + 1) * log_every,
+                (k // op_every + 1) * op_every,
+                (k // davs_every + 1) * davs_every if camera is not None else n_max + log_every,
+            )
             while k < k_next:
                 applied = control.receive(t_of(k))
                 due = control.next_delivery_ns()
                 k_stop = k_next
                 if due is not None and due < t_of(k_next):
-                    k_stop = max(k + 1, -(-due * P // 1_000_000_000))  # first tick at or after due
-                    k_stop = min(k_stop, k_next)
+                    k_stop = min(max(k + 1, -(-due * P // 1_000_000_000)), k_next)
                 vehicle.step(applied, k_stop - k)
                 k = k_stop
     finally:
@@ -336,6 +343,7 @@ def run_trial(
         completion_time_s=completion_s,
         duration_s=duration_s,
         near_miss_m=cfg.near_miss_m,
+        sample_hz=cfg.log_hz,
     )
     logger.info("trial %s/%s %s %.1fs: %s", spec.participant, spec.run, spec.modality, spec.delay_s, summary.one_line())
     return summary

@@ -37,7 +37,7 @@ class TrialSummary:
     rmse_m : float
         RMS distance of the sampled positions from the centerline, m.
     n_collisions : int
-        Contact episodes (rising edges of ``in_collision``).
+        Contact episodes; contacts less than 0.25 s apart count as one.
     n_near_misses : int
         Episodes with the clearance below the near-miss distance that
         contain no contact.
@@ -76,12 +76,19 @@ class TrialSummary:
         )
 
 
-def count_episodes(flag: np.ndarray) -> int:
-    """Number of runs of True in a boolean series (rising edges, a True start counting)."""
+def count_episodes(flag: np.ndarray, *, merge_gap: int = 0) -> int:
+    """Number of runs of True in a boolean series.
+
+    Runs separated by at most ``merge_gap`` False samples count as one (a
+    grazing contact that flickers is one collision).
+    """
     f = np.asarray(flag, dtype=bool)
-    if f.size == 0:
+    if not f.any():
         return 0
-    return int(f[0]) + int(np.count_nonzero(f[1:] & ~f[:-1]))
+    edges = np.flatnonzero(np.diff(np.r_[0, f.astype(np.int8), 0]))
+    starts, stops = edges[::2], edges[1::2]
+    gaps = starts[1:] - stops[:-1]
+    return 1 + int(np.count_nonzero(gaps > merge_gap))
 
 
 def count_near_misses(clearance: np.ndarray, in_collision: np.ndarray, *, near_m: float) -> int:
@@ -119,6 +126,7 @@ def summarise(
     completion_time_s: float | None,
     duration_s: float,
     near_miss_m: float,
+    sample_hz: float = 90.0,
 ) -> TrialSummary:
     """Compute a :class:`TrialSummary` from a trial's sampled record.
 
@@ -134,6 +142,8 @@ def summarise(
     centerline : Centerline
     near_miss_m : float
         Clearance below which a contact-free moment counts as a near miss, m.
+    sample_hz : float, default=90.0
+        Rate of the sampled record, Hz.
     """
     pos = np.asarray(positions, float).reshape(-1, 3)
     contact = np.asarray(in_collision, bool)
@@ -147,7 +157,7 @@ def summarise(
         duration_s=float(duration_s),
         collision_rate_pct=float(100.0 * contact.mean()) if contact.size else 0.0,
         rmse_m=float(np.sqrt(np.mean(dist**2))) if dist.size else float("nan"),
-        n_collisions=count_episodes(contact),
+        n_collisions=count_episodes(contact, merge_gap=int(round(0.25 * sample_hz))),
         n_near_misses=count_near_misses(clear, contact, near_m=near_miss_m),
         n_corrections=count_corrections(np.asarray(issued, float).reshape(-1, 4)[:, [1, 3]]),
         mean_clearance_m=float(finite.mean()) if finite.size else float("nan"),

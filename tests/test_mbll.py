@@ -74,9 +74,7 @@ def test_extinction_outside_table_is_user_error():
 # --- DPF ------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    ("age", "published"), [(20, (6.00, 4.94)), (30, (6.30, 5.23))]
-)
+@pytest.mark.parametrize(("age", "published"), [(20, (6.00, 4.94)), (30, (6.30, 5.23))])
 def test_dpf_scholkmann_wolf_published_values(age, published):
     assert_allclose(dpf_scholkmann_wolf([760, 850], age), published, atol=0.005)
 
@@ -85,6 +83,8 @@ def test_dpf_scalar_and_bad_age():
     assert isinstance(dpf_scholkmann_wolf(760, 20), float)
     with pytest.raises(UserError, match="age"):
         dpf_scholkmann_wolf(760, -3)
+    with pytest.raises(UserError, match="age"):
+        dpf_scholkmann_wolf(760, None)
 
 
 # --- optical density ------------------------------------------------------------------

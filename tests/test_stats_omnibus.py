@@ -37,6 +37,17 @@ def test_friedman_r_roundingtimes():
     assert_allclose(res.W, res.Q / (22 * 2), rtol=1e-12)
 
 
+def test_friedman_matches_pingouin_with_ties():
+    rng = np.random.default_rng(4)
+    x = rng.integers(0, 4, size=(15, 3)).astype(float)  # many ties
+    long = pd.DataFrame({"s": np.repeat(np.arange(15), 3), "c": np.tile(list("abc"), 15),
+                         "v": x.ravel()})
+    ref = pg.friedman(long, dv="v", within="c", subject="s", method="chisq")
+    res = friedman(x)
+    assert_allclose([res.Q, res.p, res.W],
+                    [ref["Q"].iloc[0], ref["p_unc"].iloc[0], ref["W"].iloc[0]], rtol=1e-10)
+
+
 def test_friedman_degenerate_and_shape():
     res = friedman(np.ones((5, 3)))
     assert math.isnan(res.Q) and math.isnan(res.W)

@@ -179,3 +179,20 @@ def test_stats_config_defaults_and_validation():
         validate_config(StatsConfig, {"effect_size_thresholds": [0.5, 0.3, 0.1]})
     with pytest.raises(UserError, match="unknown key"):
         validate_config(StatsConfig, {"alhpa": 0.01})
+
+
+@pytest.mark.parametrize("tests_kind", ["nonparametric", "parametric"])
+def test_degenerate_outcomes_give_nan_rows_not_errors(tests_kind):
+    m = make_measures(n=6, outcomes=(("collision_rate_pct", ""), ("hbo_beta", "APFC")))
+    m.loc[m.measure == "collision_rate_pct", "value"] = 0.0  # no collisions anywhere
+    tests = run_tests(m, StatsConfig(tests=tests_kind))
+    zero = tests[tests.measure == "collision_rate_pct"]
+    assert len(zero) == 3 + 4 * 7
+    assert zero[zero.test != "shapiro"]["statistic"].isna().all()
+    assert zero["n"].eq(6).all()
+    # two participants: too few for an RM-ANOVA, still one NaN row per effect
+    two = run_tests(m[m.participant.isin(["p00", "p01"])], StatsConfig(tests=tests_kind))
+    anova = two[two.test.str.startswith("rm_anova")]
+    # 2 outcomes × (3 effects + one one-way ANOVA per delay on the parametric path)
+    assert len(anova) == 2 * (3 + (4 if tests_kind == "parametric" else 0))
+    assert anova["statistic"].isna().all()

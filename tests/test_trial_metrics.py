@@ -13,6 +13,7 @@ def test_count_episodes():
     assert count_episodes(np.array([0, 1, 1, 0, 1, 0, 0, 1], bool)) == 3
     assert count_episodes(np.array([1, 1, 0], bool)) == 1
     assert count_episodes(np.zeros(0, bool)) == 0
+    assert count_episodes(np.array([1, 0, 1, 0, 0, 0, 1], bool), merge_gap=2) == 2
 
 
 def test_near_misses_exclude_episodes_with_contact():

@@ -61,12 +61,11 @@ def _lag_gram(e: np.ndarray, pmax: int) -> np.ndarray:
 
 
 def _cholesky(g: np.ndarray) -> np.ndarray:
-    """Batched Cholesky with a relative ridge that grows until every factor exists."""
-    scale = np.einsum("mii->m", g)[:, None, None] / g.shape[-1]
-    eye = np.eye(g.shape[-1])
+    """Batched Cholesky with a ridge relative to each diagonal entry, grown until it succeeds."""
+    diag = np.einsum("mii->mi", g)
     for ridge in (1e-12, 1e-10, 1e-8, 1e-6):
         try:
-            return np.linalg.cholesky(g + ridge * scale * eye)
+            return np.linalg.cholesky(g + ridge * diag[:, :, None] * np.eye(g.shape[-1]))
         except np.linalg.LinAlgError:
             continue
     raise np.linalg.LinAlgError("AR fit: lag Gram matrix is not positive definite")
@@ -94,6 +93,8 @@ def fit_ar_coefficients(
         Chosen order p per channel.
     """
     e = np.ascontiguousarray(resid.T, dtype=float)
+    sd = e.std(axis=1, keepdims=True)
+    e = e / np.where(sd > 0, sd, 1.0)  # AR coefficients are scale-free; the Gram is not
     m, n = e.shape
     P = int(order) if order is not None else int(pmax)
     P = max(1, min(P, n // 4))
@@ -158,7 +159,7 @@ def batched_wls(
     """
     xt = Xw.transpose(0, 2, 1) if w is None else (Xw * w[..., None]).transpose(0, 2, 1)
     gram_inv = np.linalg.inv(xt @ Xw)
-    beta = np.einsum("mij,mj->mi", gram_inv, np.einsum("mkn,mn->mk", xt, yw))
+    beta = (gram_inv @ (xt @ yw[..., None]))[..., 0]
     return beta, gram_inv
 
 
@@ -186,7 +187,7 @@ def fit_ar(
     f = whitening_filters(coefs)
     Xw, yw = whiten_design(X, f), whiten_data(Y, f).T
     beta, gram_inv = batched_wls(Xw, yw)
-    r = yw - np.einsum("mnk,mk->mn", Xw, beta)
+    r = yw - (Xw @ beta[..., None])[..., 0]
     sigma2 = np.einsum("mn,mn->m", r, r) / (n - k)
     m = Y.shape[1]
     return SolverResult(

@@ -129,9 +129,9 @@ def robust_fit(
     """
     m, n, k = Xw.shape
     beta, gram_inv = batched_wls(Xw, yw)
-    h = np.minimum(_LEVERAGE_MAX, np.einsum("mnk,mnk->mn", Xw @ gram_inv, Xw))
+    h = np.minimum(_LEVERAGE_MAX, ((Xw @ gram_inv) * Xw).sum(axis=-1))
     adj = 1.0 / np.sqrt(1.0 - h)
-    r = yw - np.einsum("mnk,mk->mn", Xw, beta)
+    r = yw - (Xw @ beta[..., None])[..., 0]
     ols_s = np.sqrt(np.einsum("mn,mn->m", r, r) / (n - k))
     tiny_s = 1e-6 * yw.std(axis=1)
     tiny_s = np.where(tiny_s > 0, tiny_s, 1.0)
@@ -142,7 +142,7 @@ def robust_fit(
         new, gram_inv = batched_wls(Xw, yw, w)
         done = np.abs(new - beta) <= _INNER_TOL * np.maximum(np.abs(new), np.abs(beta))
         beta = new
-        r = yw - np.einsum("mnk,mk->mn", Xw, beta)
+        r = yw - (Xw @ beta[..., None])[..., 0]
         if done.all():
             break
     radj = r * adj
@@ -177,7 +177,7 @@ def satterthwaite_dof(w: np.ndarray, Xw: np.ndarray) -> np.ndarray:
     k = Xw.shape[2]
     A = Xw * w[..., None]
     g_inv = np.linalg.pinv(A.transpose(0, 2, 1) @ A, hermitian=True)
-    rho = np.einsum("mnk,mnk->mn", A @ g_inv, A)
+    rho = ((A @ g_inv) * A).sum(axis=-1)
     C = (A * w[..., None]).transpose(0, 2, 1) @ A
     gc = g_inv @ C
     tr_m2 = np.einsum("mij,mji->m", gc, gc)

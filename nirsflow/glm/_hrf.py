@@ -1,10 +1,19 @@
 """Condition regressors: trial boxcars convolved with a canonical HRF (paper IV-D).
 
-The canonical haemodynamic response functions and the oversampled convolution
-are nilearn's (``nilearn.glm.first_level.compute_regressor``): the SPM double
-gamma (Friston et al. 1998; peak ≈ 5 s, undershoot ≈ 15 s, ratio 1/6) and
-Glover's (Glover 1999). This module only shapes our events into nilearn's
-``(onset, duration, amplitude)`` triplets, one condition at a time.
+The canonical HRFs are differences of two gamma densities,
+h(t) = Γ(t; a₁, s₁) − r·Γ(t; a₂, s₂) on 0 ≤ t ≤ 32 s, with the parameters of
+SPM's ``spm_hrf`` (Friston et al. 1998: a₁ = 6, a₂ = 16, s = 1 s, r = 1/6) or
+Glover's (Glover 1999, as nilearn: a₁ = 6/0.9, a₂ = 12/0.9, s = 0.9 s,
+r = 0.48), normalised to unit area so that a long block plateaus at 1 (as
+nilearn's ``compute_regressor``).
+
+A boxcar of duration d convolved with h is C(t − onset) − C(t − onset − d),
+C the HRF's running integral, which is the difference of two gamma CDFs: the
+regressor is evaluated exactly at every sample, in O(n_times · n_trials),
+instead of nilearn's oversampled ``np.convolve`` (O(n_times · oversampling ·
+kernel length): seconds per condition for a 40-minute session at 10 Hz).
+A zero duration stands for one oversampled tick, 1 / (fs · oversampling) s,
+as in nilearn.
 """
 
 from __future__ import annotations
@@ -14,8 +23,33 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
+from scipy.stats import gamma
 
 logger = logging.getLogger(__name__)
+
+HRF_LENGTH_S = 32.0
+#: (shape₁, shape₂, scale in s, undershoot ratio) of each canonical HRF.
+HRF_PARAMETERS: dict[str, tuple[float, float, float, float]] = {
+    "spm": (6.0, 16.0, 1.0, 1.0 / 6.0),
+    "glover": (6.0 / 0.9, 12.0 / 0.9, 0.9, 0.48),
+}
+
+
+def hrf(t: np.ndarray, *, model: Literal["spm", "glover"] = "spm") -> np.ndarray:
+    """The canonical HRF at times t (s), unit area over [0, 32] s, 0 outside."""
+    a1, a2, s, r = HRF_PARAMETERS[model]
+    t = np.asarray(t, float)
+    h = gamma.pdf(t, a1, scale=s) - r * gamma.pdf(t, a2, scale=s)
+    area = gamma.cdf(HRF_LENGTH_S, a1, scale=s) - r * gamma.cdf(HRF_LENGTH_S, a2, scale=s)
+    return np.where((t >= 0) & (t <= HRF_LENGTH_S), h / area, 0.0)
+
+
+def hrf_integral(t: np.ndarray, *, model: Literal["spm", "glover"] = "spm") -> np.ndarray:
+    """C(t) = ∫₀ᵗ h, so that C(t) = 0 for t ≤ 0 and 1 for t ≥ 32 s."""
+    a1, a2, s, r = HRF_PARAMETERS[model]
+    tc = np.clip(np.asarray(t, float), 0.0, HRF_LENGTH_S)
+    area = gamma.cdf(HRF_LENGTH_S, a1, scale=s) - r * gamma.cdf(HRF_LENGTH_S, a2, scale=s)
+    return (gamma.cdf(tc, a1, scale=s) - r * gamma.cdf(tc, a2, scale=s)) / area
 
 
 def condition_regressors(
@@ -38,29 +72,25 @@ def condition_regressors(
     hrf : {"spm", "glover"}, default="spm"
         Canonical HRF.
     oversampling : int, default=50
-        Oversampling of the convolution grid.
+        Only sets the length of a zero-duration event (one tick of 1/(fs·oversampling) s).
 
     Returns
     -------
     DataFrame of shape (n_times, n_conditions)
-        One column per ``trial_type`` (sorted), in units of the HRF's peak
-        response to a unit boxcar.
+        One column per ``trial_type`` (sorted); a block longer than 32 s plateaus at 1.
     """
-    from nilearn.glm.first_level import compute_regressor
-
-    amplitude = events["modulation"] if "modulation" in events else np.ones(len(events))
+    dt = (frame_times[-1] - frame_times[0]) / max(1, frame_times.size - 1)
+    tick = dt / oversampling
+    amplitude = (
+        events["modulation"].to_numpy(float) if "modulation" in events else np.ones(len(events))
+    )
+    onsets = events["onset"].to_numpy(float)
+    durations = np.maximum(events["duration"].to_numpy(float), tick)
+    types = events["trial_type"].astype(str).to_numpy()
     columns = {}
-    for name in sorted(events["trial_type"].astype(str).unique()):
-        rows = (events["trial_type"].astype(str) == name).to_numpy()
-        triplets = np.vstack(
-            [
-                events["onset"].to_numpy(float)[rows],
-                events["duration"].to_numpy(float)[rows],
-                np.asarray(amplitude, float)[rows],
-            ]
-        )
-        reg, _ = compute_regressor(
-            triplets, hrf, frame_times, con_id=name, oversampling=oversampling
-        )
-        columns[name] = reg[:, 0]
+    for name in sorted(set(types)):
+        rows = types == name
+        tau = frame_times[:, None] - onsets[rows][None, :]  # (n_times, n_trials)
+        resp = hrf_integral(tau, model=hrf) - hrf_integral(tau - durations[rows], model=hrf)
+        columns[name] = resp @ amplitude[rows]
     return pd.DataFrame(columns, index=pd.Index(frame_times, name="time"))

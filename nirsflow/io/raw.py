@@ -21,6 +21,8 @@ Accepted paths
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import os
 import re
@@ -107,7 +109,10 @@ def read_raw(path: str | os.PathLike) -> mne.io.BaseRaw:
     if not path.exists():
         raise UserError("no such file or folder", path=path, hint="check the path")
     target, reader = _resolve(path)
-    with warnings.catch_warnings(record=True) as caught:
+    # MNE's readers warn through warnings.warn and, in some set-ups, also print the
+    # warning on stdout; both are caught here and logged once, so that commands
+    # whose stdout is data (``nirsflow qc --csv``) stay clean.
+    with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stdout(io.StringIO()):
         warnings.simplefilter("always")
         try:
             if reader == "snirf":

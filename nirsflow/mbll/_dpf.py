@@ -36,7 +36,10 @@ def dpf_scholkmann_wolf(wavelength_nm: ArrayLike, age_years: float) -> np.ndarra
         Dimensionless DPF; e.g. age 20 -> 6.00 (760 nm), 4.94 (850 nm);
         age 30 -> 6.30, 5.23.
     """
-    age = float(age_years)
+    try:
+        age = float(age_years)
+    except (TypeError, ValueError):
+        age = float("nan")
     if not np.isfinite(age) or age <= 0:
         raise UserError(
             f"age {age_years!r} years is not a positive number",

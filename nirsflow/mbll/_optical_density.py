@@ -38,4 +38,10 @@ def optical_density(raw: BaseRaw) -> BaseRaw:
     picks = fnirs_picks(raw, ("fnirs_cw_amplitude",), what="Optical density conversion")
     raw = raw.copy().load_data()
     require_finite(raw, picks, what="Optical density conversion")
+    non_positive = int((raw.get_data(picks=picks) <= 0).sum())
+    if non_positive:
+        logger.warning(
+            "optical density: %d non-positive intensity samples replaced by |x| (MNE)",
+            non_positive,
+        )
     return mne.preprocessing.nirs.optical_density(raw, verbose="error")

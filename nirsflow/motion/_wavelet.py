@@ -25,12 +25,14 @@ we subtract the mean of the recorded samples before padding, so a constant offse
 passes through unchanged (``correct(x + c) = correct(x) + c``). For optical
 density (mean ≈ 0 by construction) the two agree.
 
-Implementation: PyWavelets ``swt`` / ``iswt`` over all channels at once (axis=-1).
-The SWT coefficients of level d are Homer's blocks interleaved: entry k of the
-block reached by circular shifts s (0 ≤ s < 2^(d+1)) is SWT sample
-(2^(d+1)·k - s) mod 2^N; we gather the blocks with that index table to take the
-per-block quartiles. ``_wavelet_reference.py`` holds the literal block-by-block
-version the tests compare against.
+Implementation: the stationary wavelet transform computed level by level with
+vectorised PyWavelets ``dwt`` / ``idwt`` calls over all channels and phases at
+once, kept in "phase layout" (level j as 2^j rows of every 2^j-th coefficient).
+Those rows are Homer's blocks (block s is the row of phase 2^j - s, rotated by
+one entry), so the per-block quartiles need no reindexing; read in time order the
+coefficients are exactly ``pywt.swt``'s and the reconstruction is ``pywt.iswt``'s
+(both tested). ``_wavelet_reference.py`` holds the literal block-by-block
+version the tests also compare against.
 """
 
 from __future__ import annotations
@@ -78,57 +80,104 @@ def _check_arguments(n_times: int, iqr: float, wavelet: str, level: int) -> int:
     return n_log2
 
 
-def _block_index(n_padded: int, step: int) -> np.ndarray:
-    """SWT sample of each block entry at one level, shape (step, n_padded // step).
+def _forward(padded: np.ndarray, wavelet: str, n_levels: int):
+    """Stationary wavelet transform in phase layout.
 
-    Row s is the block reached by circular shifts summing to s; entry k of it is
-    SWT sample (step · k - s) mod n_padded.
-    """
-    k = np.arange(n_padded // step)
-    s = np.arange(step)[:, np.newaxis]
-    return (step * k - s) % n_padded
-
-
-def _threshold_level(detail: np.ndarray, step: int, valid: int, iqr: float) -> np.ndarray:
-    """Zero the outlying coefficients of one SWT detail level.
+    Level j's coefficients are kept as shape (n_channels, 2^j, n_padded / 2^j):
+    row q holds SWT samples q, q + 2^j, q + 2·2^j, ... Each level splits every row
+    of the previous approximation into the periodised DWT of the row (phases q) and
+    of the row advanced by one sample (phases q + 2^(j-1)); that is Homer3's block
+    table, and, read in time order, exactly ``pywt.swt``.
 
     Parameters
     ----------
-    detail : ndarray of shape (n_channels, n_padded)
-        SWT detail coefficients of the level.
-    step : int
-        2^(d+1): number of blocks (decimation phases) at detail level d.
-    valid : int
-        Coefficients per block that cover the recorded samples (quartiles use those).
-    iqr : float
-        The multiplier k of the interquartile range.
+    padded : ndarray of shape (n_channels, n_padded)
+        Zero-padded, normalised signals; n_padded = 2^N.
+    wavelet : str
+        Orthogonal wavelet.
+    n_levels : int
+        D = N - L detail levels.
 
     Returns
     -------
-    detail : ndarray of shape (n_channels, n_padded)
-        A thresholded copy.
+    approx : ndarray of shape (n_channels, 2^D, n_padded / 2^D)
+        Coarsest approximation.
+    details : list of ndarray
+        details[j - 1], shape (n_channels, 2^j, n_padded / 2^j), for j = 1 .. D.
     """
-    index = _block_index(detail.shape[-1], step)  # (step, block_len)
-    blocks = detail[:, index]  # (n_channels, step, block_len)
-    q1, q3 = np.quantile(blocks[..., :valid], [0.25, 0.75], axis=-1, method="hazen")
-    spread = (q3 - q1)[..., np.newaxis]
-    outlier = (blocks < q1[..., np.newaxis] - iqr * spread) | (
-        blocks > q3[..., np.newaxis] + iqr * spread
+    approx = padded[:, np.newaxis, :]
+    details = []
+    for _ in range(n_levels):
+        a0, d0 = pywt.dwt(approx, wavelet, mode="periodization", axis=-1)
+        a1, d1 = pywt.dwt(np.roll(approx, -1, axis=-1), wavelet, mode="periodization", axis=-1)
+        approx = np.concatenate([a0, a1], axis=1)
+        details.append(np.concatenate([d0, d1], axis=1))
+    return approx, details
+
+
+def _inverse(approx: np.ndarray, details: list[np.ndarray], wavelet: str) -> np.ndarray:
+    """Invert :func:`_forward` as ``pywt.iswt`` does; returns (n_channels, n_padded).
+
+    At each level the even phases (rows q < 2^(j-1)) and the odd ones are inverted
+    separately, the odd reconstruction is moved back by one sample, and the two
+    are averaged.
+    """
+    for detail in reversed(details):
+        half = detail.shape[1] // 2
+        even = pywt.idwt(approx[:, :half], detail[:, :half], wavelet, mode="periodization", axis=-1)
+        odd = pywt.idwt(approx[:, half:], detail[:, half:], wavelet, mode="periodization", axis=-1)
+        approx = (even + np.roll(odd, 1, axis=-1)) / 2
+    return approx[:, 0, :]
+
+
+def to_time_order(coefficients: np.ndarray) -> np.ndarray:
+    """Phase layout (n_channels, 2^j, n / 2^j) -> SWT time order (n_channels, n)."""
+    n_channels = coefficients.shape[0]
+    return coefficients.transpose(0, 2, 1).reshape(n_channels, -1)
+
+
+def _threshold(detail: np.ndarray, valid: int, iqr: float) -> np.ndarray:
+    """Zero the outlying coefficients of one detail level, per phase (Homer's block).
+
+    Parameters
+    ----------
+    detail : ndarray of shape (n_channels, n_phases, n_per_phase)
+        One level in phase layout.
+    valid : int
+        Coefficients per phase that cover the recorded samples. For phase 0 they
+        are entries 0 .. valid-1; for phase q > 0 (Homer's block shifted by
+        n_phases - q samples) the block starts one entry earlier, at the last
+        entry (circularly), so they are entries -1, 0 .. valid-2.
+    iqr : float
+        The multiplier k.
+
+    Returns
+    -------
+    detail : ndarray of the same shape
+        A copy with coefficients outside [Q1 - k·IQR, Q3 + k·IQR] set to zero.
+    """
+    first = detail[:, :1, :valid]  # (n_channels, 1, valid)
+    rest = np.concatenate([detail[:, 1:, -1:], detail[:, 1:, : valid - 1]], axis=-1)
+    q1, q3 = (
+        np.concatenate(q, axis=1)
+        for q in zip(
+            np.quantile(first, [0.25, 0.75], axis=-1, method="hazen", keepdims=True),
+            np.quantile(rest, [0.25, 0.75], axis=-1, method="hazen", keepdims=True),
+        )
     )
-    out = detail.copy()
-    out[:, index] = np.where(outlier, 0.0, blocks)
-    return out
+    spread = q3 - q1
+    outlier = (detail < q1 - iqr * spread) | (detail > q3 + iqr * spread)
+    return np.where(outlier, 0.0, detail)
 
 
 def _correct_chunk(x: np.ndarray, n_log2: int, iqr: float, wavelet: str, level: int):
     """Steps 1-5 for a (n_channels, n_times) chunk."""
     n_channels, n_times = x.shape
-    n_padded = 2**n_log2
     n_levels = n_log2 - level
 
     # Step 1. Remove the mean, zero-pad to 2^N.
     mean = x.mean(axis=1, keepdims=True)
-    padded = np.zeros((n_channels, n_padded))
+    padded = np.zeros((n_channels, 2**n_log2))
     padded[:, :n_times] = x - mean
 
     # Step 2. Normalise by the noise of the finest (decimated) detail scale.
@@ -136,18 +185,17 @@ def _correct_chunk(x: np.ndarray, n_log2: int, iqr: float, wavelet: str, level: 
     mad = np.median(np.abs(finest - np.median(finest, axis=1, keepdims=True)), axis=1)
     sigma = np.where(mad > 0, MAD_TO_SIGMA * mad, 1.0)[:, np.newaxis]
 
-    # Step 3. Stationary wavelet transform: [cA_D, cD_D, ..., cD_1].
-    coeffs = pywt.swt(padded / sigma, wavelet, level=n_levels, trim_approx=True, axis=-1)
+    # Step 3. Stationary wavelet transform, D = N - L levels.
+    approx, details = _forward(padded / sigma, wavelet, n_levels)
 
-    # Step 4. Threshold detail levels d = 0 .. D-2 (coeffs[-1 - d]); keep cA_D and cD_D.
+    # Step 4. Threshold detail levels 1 .. D-1; keep the coarsest detail and approximation.
     valid = n_times
-    for d in range(n_levels - 1):
+    for j in range(1, n_levels):
         valid //= 2
-        coeffs[-1 - d] = _threshold_level(coeffs[-1 - d], 2 ** (d + 1), valid, iqr)
+        details[j - 1] = _threshold(details[j - 1], valid, iqr)
 
     # Step 5. Inverse, undo normalisation, add the mean, drop the padding.
-    corrected = pywt.iswt(coeffs, wavelet, axis=-1)
-    return corrected[:, :n_times] * sigma + mean
+    return _inverse(approx, details, wavelet)[:, :n_times] * sigma + mean
 
 
 def wavelet_correct(

@@ -130,8 +130,11 @@ def build_qc_table(
 def excluded_channels(raw: mne.io.BaseRaw, qc: pd.DataFrame) -> list[str]:
     """Names of ``raw``'s channels that belong to pairs the QC table excludes."""
     dropped = set(qc.loc[~qc["kept"], "channel"])
-    return [p_name for p in fnirs_pairs(raw.info) if p.name in dropped for p_name in
-            (raw.ch_names[i] for i in p.picks)]
+    names = []
+    for pair in fnirs_pairs(raw.info):
+        if pair.name in dropped:
+            names.extend(raw.ch_names[i] for i in pair.picks)
+    return names
 
 
 def _quality(config: QualityConfig | PreprocessConfig | None) -> QualityConfig:

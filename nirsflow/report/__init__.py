@@ -1,7 +1,7 @@
 """The paper's tables, figures and the HTML report (paper V).
 
 Public names are re-exported lazily, so that importing ``nirsflow.report``
-does not import matplotlib:
+stays cheap (the statistics and matplotlib load on first use):
 
 - :mod:`nirsflow.report.tables` — ``write_tables`` (Table I, RMSE, Table II,
   ``measures.csv``, ``tests.csv``)

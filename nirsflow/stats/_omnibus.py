@@ -9,6 +9,7 @@ and scipy that return plain records, so that the orchestration in
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import warnings
 from collections.abc import Iterator
@@ -18,6 +19,11 @@ import numpy as np
 import pandas as pd
 import pingouin as pg
 from scipy import stats as sps
+
+logger = logging.getLogger(__name__)
+
+#: Fewest participants for which a repeated-measures ANOVA is computed.
+MIN_ANOVA_N = 3
 
 __all__ = ["AnovaEffect", "FriedmanResult", "friedman", "rm_anova", "shapiro"]
 
@@ -111,8 +117,9 @@ def rm_anova(
     Returns
     -------
     list of AnovaEffect
-        One per effect, in pingouin's order (A, B, A * B). A degenerate design
-        (no variance) gives NaN statistics.
+        One per effect, in pingouin's order (A, B, A * B). Fewer than
+        :data:`MIN_ANOVA_N` participants, no variance, or a design pingouin
+        cannot compute gives NaN statistics (with a warning in the last case).
 
     Notes
     -----
@@ -121,9 +128,20 @@ def rm_anova(
     """
     n = int(long[subject].nunique())
     two_way = len(within) > 1
-    with _quiet_pingouin():
-        aov = pg.rm_anova(data=long, dv=dv, within=within if two_way else within[0],
-                          subject=subject, correction=True, effsize="np2", detailed=two_way)
+    sources = [*within, " * ".join(within)] if two_way else list(within)
+    values = long[dv].to_numpy(dtype=float)
+    aov = None
+    if n >= MIN_ANOVA_N and values.size and np.ptp(values) > 0:
+        try:
+            with _quiet_pingouin():
+                aov = pg.rm_anova(data=long, dv=dv, within=within if two_way else within[0],
+                                  subject=subject, correction=True, effsize="np2",
+                                  detailed=two_way)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as err:
+            logger.warning("RM-ANOVA %s not computable (%s); reported as NaN",
+                           " × ".join(within), err)
+    if aov is None:
+        return [AnovaEffect(src, *([math.nan] * 7), n=n) for src in sources]
     effects = []
     for row in aov.to_dict("records"):
         p_unc = float(row["p_unc"])
@@ -151,8 +169,9 @@ def friedman(wide) -> FriedmanResult:
 
     Notes
     -----
-    ``pingouin.friedman(method="chisq")`` (identical to R's ``friedman.test``
-    and scipy's ``friedmanchisquare``); W = Q / (n (k − 1)).
+    ``scipy.stats.friedmanchisquare`` (tie-corrected, identical to R's
+    ``friedman.test`` and ``pingouin.friedman(method="chisq")``);
+    W = Q / (n (k − 1)), Kendall's W with the same tie correction (as pingouin).
     """
     x = np.asarray(wide, dtype=float)
     if x.ndim != 2 or x.shape[1] < 3:
@@ -160,12 +179,9 @@ def friedman(wide) -> FriedmanResult:
     n, k = x.shape
     if n < 2 or np.all(np.ptp(x, axis=1) == 0):
         return FriedmanResult(math.nan, k - 1, math.nan, math.nan, n)
-    long = pd.DataFrame({"s": np.repeat(np.arange(n), k), "c": np.tile(np.arange(k), n),
-                         "v": x.ravel()})
-    with _quiet_pingouin():
-        res = pg.friedman(data=long, dv="v", within="c", subject="s", method="chisq")
-    return FriedmanResult(Q=float(res["Q"].iloc[0]), df=int(res["ddof1"].iloc[0]),
-                          p=float(res["p_unc"].iloc[0]), W=float(res["W"].iloc[0]), n=n)
+    res = sps.friedmanchisquare(*x.T)
+    q = float(res.statistic)
+    return FriedmanResult(Q=q, df=k - 1, p=float(res.pvalue), W=q / (n * (k - 1)), n=n)
 
 
 def shapiro(x) -> tuple[float, float, int]:

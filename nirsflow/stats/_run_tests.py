@@ -46,6 +46,11 @@ _ANOVA_NAMES = {
 }
 
 
+def _name(measure: str, roi: str) -> str:
+    """``hbo_beta APFC`` or ``rmse_m``: the outcome as warnings name it."""
+    return f"{measure} {roi}" if roi else measure
+
+
 def _row(measure: str, roi: str, delay: float, test: str, **fields) -> dict:
     row = dict.fromkeys(TESTS_COLUMNS, math.nan)
     row.update(measure=measure, roi=roi, delay=delay, test=test, a="", b="", label="", choice="")
@@ -59,12 +64,7 @@ def _anova_rows(g: pd.DataFrame, measure: str, roi: str, config: StatsConfig) ->
     if len(mods) < 2 or len(delays) < 2:
         return []
     cells = list(itertools.product(mods, delays))
-    wide = complete_wide(g, ["modality", "delay"], cells,
-                         what=f"{measure} {roi} RM-ANOVA".replace("  ", " "))
-    if len(wide) < 2 or np.ptp(wide.to_numpy()) == 0:
-        logger.warning("%s %s: RM-ANOVA skipped (%d complete participant(s))",
-                       measure, roi, len(wide))
-        return []
+    wide = complete_wide(g, ["modality", "delay"], cells, what=f"{_name(measure, roi)} RM-ANOVA")
     long = wide.stack(["modality", "delay"], future_stack=True).rename("value").reset_index()
     rows = []
     for eff in rm_anova(long, dv="value", within=["modality", "delay"], subject="participant"):
@@ -97,7 +97,7 @@ def _delay_rows(
     gd: pd.DataFrame, measure: str, roi: str, delay: float, config: StatsConfig
 ) -> list[dict]:
     mods = modalities_present(gd)
-    what = f"{measure} {roi} delay {delay:g} s".replace("  ", " ")
+    what = f"{_name(measure, roi)} delay {delay:g} s"
     cells = gd.pivot(index="participant", columns="modality", values="value")
     wide = complete_rows(cells, mods, what=f"{what} omnibus")
     rows = []
@@ -111,13 +111,12 @@ def _delay_rows(
     if len(mods) >= 3:
         if parametric:
             long = wide.stack().rename("value").reset_index()
-            if len(wide) >= 2 and np.ptp(wide.to_numpy()) > 0:
-                (eff,) = rm_anova(long, dv="value", within=["modality"], subject="participant")
-                rows.append(_row(
-                    measure, roi, delay, "rm_anova_oneway", statistic=eff.F, p=eff.p,
-                    effect_size=eff.np2, n=eff.n, df1=eff.df1, df2=eff.df2, eps=eff.eps,
-                    label=effect_size_label(eff.np2, config.np2_thresholds), choice=reason,
-                ))
+            (eff,) = rm_anova(long, dv="value", within=["modality"], subject="participant")
+            rows.append(_row(
+                measure, roi, delay, "rm_anova_oneway", statistic=eff.F, p=eff.p,
+                effect_size=eff.np2, n=len(wide), df1=eff.df1, df2=eff.df2, eps=eff.eps,
+                label=effect_size_label(eff.np2, config.np2_thresholds), choice=reason,
+            ))
         else:
             fr = friedman(wide.to_numpy())
             rows.append(_row(

@@ -21,6 +21,7 @@ from .perception import (
     view_rays,
     yaw_of,
 )
+from .stick import StickMap, learn_stick_map
 from .synthetic import HapticLaw, Modality, Raycaster, SyntheticOperator
 from .traits import OperatorTraits
 
@@ -38,10 +39,12 @@ __all__ = [
     "PopulationConfig",
     "Projection",
     "Raycaster",
+    "StickMap",
     "SyntheticOperator",
     "Telemetry",
     "clearance_from_intensity",
     "crossover_frequency",
+    "learn_stick_map",
     "margins_from_hits",
     "quat_to_matrix",
     "risk_limited_speed",

@@ -66,6 +66,12 @@ class Centerline:
         i = int(np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self._len) - 1))
         return self.points[i] + self._dir[i] * (s - self.s[i])
 
+    def points_at(self, s) -> np.ndarray:
+        """Points at arc lengths ``s`` (m,) (clamped to the route), shape (m, 3)."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        i = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self._len) - 1)
+        return self.points[i] + self._dir[i] * (s - self.s[i])[:, None]
+
     def tangent_at(self, s: float) -> np.ndarray:
         """Unit tangent at arc length ``s``, shape (3,)."""
         s = min(max(float(s), 0.0), self.length)

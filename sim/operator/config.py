@@ -121,6 +121,10 @@ class OperatorConfig(StrictModel):
     ----------
     rate_hz : float
         Rate at which the operator updates its command, Hz.
+    perception_hz : float
+        Rate of new view frames the operator judges margins and the route
+        ahead from (the paper's render rate, 10 Hz); in between, control
+        runs on the last frame and the telemetry's pose.
     egocentric, exocentric : PerceptionConfig
         Perception of the two views; the haptic modality uses ``egocentric``
         plus the actuator intensities.
@@ -130,18 +134,27 @@ class OperatorConfig(StrictModel):
         Preferred speed in open water for skill 1, m/s (the paper's mean
         speed ≈ 0.97 m/s at 0 s delay, Table I).
     full_surge_speed_m_s, full_sway_speed_m_s, full_heave_speed_m_s : float
-        Speed the operator expects from a full stick deflection, m/s (learnt
-        in training; the closed loop corrects for any mismatch).
+        Speed the operator expects from a full stick deflection, m/s, when
+        no :class:`~sim.operator.stick.StickMap` learnt from the vehicle is
+        given (the trial always gives one).
     full_yaw_rate_rad_s : float
         Yaw rate expected from a full deflection, rad/s.
+    steer_preview_min_m : float
+        Shortest distance along the route the operator steers towards, also
+        when nothing farther is visible, m.
     phase_margin_deg : float
         Phase margin kept by the crossover law ωc = (π/2 − PM)/τ_total.
     crossover_max_rad_s, crossover_min_rad_s : float
         Bounds on ωc, rad/s.
     neuromuscular_tau_s : float
         First-order lag of the hand on the stick (1/ωn), s.
-    motor_noise : float
-        Stationary SD of the OU motor noise on each normalised command axis.
+    vehicle_lag_s : float
+        The vehicle's own response lag the operator allows for in the
+        crossover law (the BlueROV2's yaw and sway settle in ~0.2–0.4 s), s.
+    motor_noise_floor, motor_noise_cv : float
+        Motor noise on each normalised command axis: an OU process (τ 0.5 s)
+        with SD ``floor + cv·|command|`` — signal-dependent noise, SD growing
+        with the deflection (Harris & Wolpert 1998, Nature 394:780).
     margin_m : float
         Clearance the operator wants to keep from a wall (caution 1), m.
     drift_angle_rad : float
@@ -169,6 +182,7 @@ class OperatorConfig(StrictModel):
     """
 
     rate_hz: float = Field(30.0, gt=0.0)
+    perception_hz: float = Field(10.0, gt=0.0)
     egocentric: PerceptionConfig = Field(default_factory=_ego)
     exocentric: PerceptionConfig = Field(default_factory=_exo)
     population: PopulationConfig = PopulationConfig()
@@ -177,11 +191,14 @@ class OperatorConfig(StrictModel):
     full_sway_speed_m_s: float = Field(1.0, gt=0.0)
     full_heave_speed_m_s: float = Field(1.0, gt=0.0)
     full_yaw_rate_rad_s: float = Field(1.5, gt=0.0)
+    steer_preview_min_m: float = Field(1.2, gt=0.0)
     phase_margin_deg: float = Field(50.0, gt=0.0, lt=90.0)
     crossover_max_rad_s: float = Field(3.0, gt=0.0)
     crossover_min_rad_s: float = Field(0.3, gt=0.0)
     neuromuscular_tau_s: float = Field(0.1, gt=0.0)
-    motor_noise: float = Field(0.03, ge=0.0)
+    vehicle_lag_s: float = Field(0.3, ge=0.0)
+    motor_noise_floor: float = Field(0.005, ge=0.0)
+    motor_noise_cv: float = Field(0.1, ge=0.0)
     margin_m: float = Field(0.15, ge=0.0)
     stop_margin_m: float = Field(0.15, ge=0.0)
     drift_angle_rad: float = Field(0.15, gt=0.0)

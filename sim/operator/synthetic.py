@@ -16,7 +16,8 @@ One update per operator tick (``OperatorConfig.rate_hz``):
    push away from walls judged closer than the wanted margin (and from
    actuators that buzz); speed from perceived risk (v·τ ≤ visible margin,
    slower in turns and where the route ahead is hidden); move-and-wait in
-   tight places under large delay; neuromuscular lag and motor noise.
+   tight places under large delay; neuromuscular lag and signal-dependent
+   motor noise.
 
 Commands are normalised (surge, sway, heave, yaw) ∈ [−1, 1], body frame
 (X forward, Y left, Z up; yaw positive counter-clockwise). Nothing here
@@ -45,6 +46,7 @@ from .perception import (
     view_rays,
     yaw_of,
 )
+from .stick import StickMap
 from .traits import OperatorTraits
 
 __all__ = ["HapticLaw", "Modality", "Raycaster", "SyntheticOperator"]
@@ -111,6 +113,10 @@ class SyntheticOperator:
         Onboard camera position in the body frame, m.
     haptic : HapticLaw, optional
         Required for the haptic modality.
+    stick : StickMap, optional
+        Steady speed per command learnt in training
+        (:func:`sim.operator.stick.learn_stick_map`); default: linear up to
+        the ``full_*`` speeds of the config.
     """
 
     def __init__(
@@ -127,6 +133,7 @@ class SyntheticOperator:
         half_extents,
         camera_offset,
         haptic: HapticLaw | None = None,
+        stick: StickMap | None = None,
     ) -> None:
         if modality not in ("egocentric", "haptic", "exocentric"):
             raise ValueError(f"unknown modality {modality!r}")
@@ -145,12 +152,25 @@ class SyntheticOperator:
             np.zeros(3) if modality == "exocentric" else np.asarray(camera_offset, dtype=float)
         )
         self.rays_body = view_rays(self.view)  # (R, 3)
+        if stick is None:
+            full = [
+                config.full_surge_speed_m_s,
+                config.full_sway_speed_m_s,
+                config.full_heave_speed_m_s,
+                config.full_yaw_rate_rad_s,
+            ]
+            stick = StickMap(commands=np.array([0.0, 1.0]), speeds=np.c_[np.zeros(4), full])
+        self.stick = stick
         self.latency_s = round_trip_s + traits.reaction_time_s
         self.dt_s = 1.0 / config.rate_hz
 
         skill = traits.skill
+        # effective loop delay at crossover: round trip, reaction, hand, vehicle, frame interval
         self._wc = crossover_frequency(
-            self.latency_s + config.neuromuscular_tau_s,
+            self.latency_s
+            + config.neuromuscular_tau_s
+            + config.vehicle_lag_s
+            + 0.5 / config.perception_hz,
             phase_margin_deg=config.phase_margin_deg,
             min_rad_s=config.crossover_min_rad_s,
             max_rad_s=config.crossover_max_rad_s * skill,
@@ -162,7 +182,7 @@ class SyntheticOperator:
         self._margin_err = OUProcess(rng, v.margin_error_rel / skill, tau_s=v.error_tau_s, size=6)
         self._pos_err = OUProcess(rng, v.position_error_m / skill, tau_s=v.error_tau_s, size=2)
         self._yaw_err = OUProcess(rng, v.heading_error_rad / skill, tau_s=v.error_tau_s, size=1)
-        self._motor = OUProcess(rng, config.motor_noise / skill, tau_s=0.5, size=4)
+        self._motor = OUProcess(rng, 1.0 / skill, tau_s=0.5, size=4)  # scaled per command
         self._hand = FirstOrderLag(config.neuromuscular_tau_s, 4)
         self._mw = MoveAndWait(
             self.latency_s,
@@ -172,45 +192,54 @@ class SyntheticOperator:
         self._vis_rt: DelayLine[Telemetry] = DelayLine(traits.reaction_time_s)
         self._hap_rt: DelayLine[np.ndarray] = DelayLine(traits.haptic_reaction_time_s)
         self._s_hint = 0.0
+        self._tangent = centerline.tangent_at(0.0)
+        self._frame_every = max(1, round(config.rate_hz / config.perception_hz))
+        self._frames = 0
+        self._view: tuple[np.ndarray, float] = (np.full(6, np.inf), 0.0)
         self.last_phase = "continuous"
         self.last_margins = np.full(6, np.inf)
 
     # --- perception ------------------------------------------------------------------
 
-    def _look(self, tel: Telemetry):
-        """Cast the view's rays; return judged margins (6,) and the visible preview point."""
+    def _look(self, tel: Telemetry) -> tuple[np.ndarray, float]:
+        """One view frame: cast the rays; return true margins (6,) and the visible preview, m.
+
+        The preview is the arc length ahead of the vehicle's route position up
+        to the farthest candidate point that is in the field of view and not
+        hidden behind a surface (all of ``preview_m`` for an unoccluded view).
+        """
         R = quat_to_matrix(tel.orientation)
         cam_w = tel.position + R @ self.cam
         dirs_body = self.rays_body
-        proj = self.route.project(tel.position, s_hint=self._s_hint)
-        self._s_hint = proj.s
-        s_prev = proj.s + self.view.preview_m * _PREVIEW_FRACTIONS
-        prev_pts = np.array([self.route.point_at(s) for s in s_prev])  # (P, 3)
+        n_rays = len(dirs_body)
+        s_prev = self._s_hint + self.view.preview_m * _PREVIEW_FRACTIONS
+        prev_pts = self.route.points_at(s_prev)  # (P, 3)
         to_prev = prev_pts - cam_w
         prev_dist = np.linalg.norm(to_prev, axis=1)
         prev_dirs = to_prev / np.maximum(prev_dist, 1e-9)[:, None]
 
-        origins = np.repeat(cam_w[None], len(dirs_body) + len(prev_pts), axis=0)
+        origins = np.broadcast_to(cam_w, (n_rays + len(prev_pts), 3))
         dirs = np.vstack([dirs_body @ R.T, prev_dirs])
         dist = np.asarray(self.facility.raycast(origins, dirs, _VIEW_RANGE_M), dtype=float)
-        ray_d = dist[: len(dirs_body)]
-        ray_d = np.where(np.isfinite(ray_d) & (ray_d <= _VIEW_RANGE_M), ray_d, np.nan)
-        hits_body = self.cam + ray_d[:, None] * dirs_body
-        margins = margins_from_hits(hits_body, self.half)
+        ray_d = dist[:n_rays]
+        ray_d = np.where(ray_d <= _VIEW_RANGE_M, ray_d, np.nan)
+        margins = margins_from_hits(self.cam + ray_d[:, None] * dirs_body, self.half)
 
         if self.view.occluded:
             prev_body = prev_dirs @ R  # world → body
             az = np.degrees(np.arctan2(prev_body[:, 1], prev_body[:, 0]))
             el = np.degrees(np.arcsin(np.clip(prev_body[:, 2], -1, 1)))
-            in_fov = (np.abs(az) <= self.view.hfov_deg / 2) & (np.abs(el) <= self.view.vfov_deg / 2)
-            clear = dist[len(dirs_body) :] >= prev_dist - 0.05
-            visible = in_fov & clear
+            visible = (
+                (np.abs(az) <= self.view.hfov_deg / 2)
+                & (np.abs(el) <= self.view.vfov_deg / 2)
+                & (dist[n_rays:] >= prev_dist - 0.05)
+            )
         else:
             visible = np.ones(len(prev_pts), dtype=bool)
         if visible.any():
             k = int(np.argmax(visible))  # candidates run far → near
-            return margins, prev_pts[k], float(s_prev[k] - proj.s), proj
-        return margins, prev_pts[-1], 0.0, proj
+            return margins, float(s_prev[k] - self._s_hint)
+        return margins, 0.0
 
     # --- the update ------------------------------------------------------------------
 
@@ -247,33 +276,49 @@ class SyntheticOperator:
         if tel is None:  # nothing seen yet: hands still
             return np.clip(self._hand.step(np.zeros(4), dt), -1, 1)
 
-        raw_margins, preview, preview_visible_m, proj = self._look(tel)
+        if self._frames % self._frame_every == 0:
+            self._view = self._look(tel)
+        self._frames += 1
+        raw_margins, preview_visible_m = self._view
         margins = self.view.distance_scale * raw_margins * np.exp(margin_err)
         self.last_margins = margins
 
         # judged pose, extrapolated over part of the loop latency
-        yaw = yaw_of(tel.orientation) + yaw_err
-        lateral = np.array([-proj.tangent[1], proj.tangent[0], 0.0])
+        t_prev = self._tangent
+        lateral = np.array([-t_prev[1], t_prev[0], 0.0])
         nl = np.linalg.norm(lateral)
         lateral = lateral / nl if nl > 1e-6 else np.array([0.0, 1.0, 0.0])
-        pos = tel.position + pos_err[0] * lateral + np.array([0.0, 0.0, pos_err[1]])
         ahead = self._predict * self.latency_s
-        pos = pos + ahead * tel.linear_velocity
-        yaw = yaw + ahead * tel.yaw_rate
+        pos = tel.position + ahead * tel.linear_velocity
+        pos = pos + pos_err[0] * lateral + np.array([0.0, 0.0, pos_err[1]])
+        yaw = yaw_of(tel.orientation) + yaw_err + ahead * tel.yaw_rate
         cy, sy = math.cos(yaw), math.sin(yaw)
+        proj = self.route.project(pos, s_hint=self._s_hint)
+        self._s_hint, self._tangent = proj.s, proj.tangent
 
         # heading towards the preview point, back onto the route
-        to_prev = preview - pos
         target_dist = float(np.linalg.norm(self.target - pos))
         if target_dist < self.view.preview_m:
             to_prev = self.target - pos
+        else:
+            # steer on the farthest visible route point, but never nearer than the
+            # remembered minimum (the route just ahead is known from a moment ago)
+            look = max(preview_visible_m, self.cfg.steer_preview_min_m)
+            to_prev = self.route.point_at(proj.s + look) - pos
         heading_err = _wrap(math.atan2(to_prev[1], to_prev[0]) - yaw)
         wc = self._wc
-        p2 = self.route.project(pos, s_hint=proj.s)
-        v_world = -0.5 * wc * (p2.offset - np.dot(p2.offset, p2.tangent) * p2.tangent)
+        off = proj.offset - np.dot(proj.offset, proj.tangent) * proj.tangent
+        v_world = -0.5 * wc * off
         v_body = np.array(
             [cy * v_world[0] + sy * v_world[1], -sy * v_world[0] + cy * v_world[1], v_world[2]]
         )
+
+        # in a passage seen on both sides, centre between its walls (what the eye
+        # judges directly; the route itself is known only through the noisy offset)
+        for a, b, axis in ((2, 3, 1), (4, 5, 2)):
+            m_a, m_b = margins[a], margins[b]
+            if math.isfinite(m_a) and math.isfinite(m_b) and m_a + m_b < 4.0 * self._margin:
+                v_body[axis] += 0.5 * wc * 0.5 * (m_a - m_b)
 
         # walls judged too close push the vehicle away
         short = np.maximum(self._margin - margins, 0.0)  # front, back, left, right, up, down
@@ -314,15 +359,11 @@ class SyntheticOperator:
 
         phase = self._mw.update(t_ns * 1e-9, tight=tight_m < self.cfg.move_and_wait_margin_m)
         self.last_phase = phase
-        cmd = np.array(
-            [
-                (speed + surge_fb) / self.cfg.full_surge_speed_m_s,
-                v_body[1] / self.cfg.full_sway_speed_m_s,
-                v_body[2] / self.cfg.full_heave_speed_m_s,
-                yaw_rate / self.cfg.full_yaw_rate_rad_s,
-            ]
-        )
+        cmd = self.stick.command_for(np.array([speed + surge_fb, v_body[1], v_body[2], yaw_rate]))
         if phase == "wait":  # hands off the horizontal axes; depth is still held
             cmd[[0, 1, 3]] = 0.0
         cmd = np.clip(cmd, -1.0, 1.0)
-        return np.clip(self._hand.step(cmd, dt) + motor, -1.0, 1.0)
+        hand = self._hand.step(cmd, dt)
+        # signal-dependent motor noise (Harris & Wolpert 1998): SD grows with the deflection
+        sd = self.cfg.motor_noise_floor + self.cfg.motor_noise_cv * np.abs(hand)
+        return np.clip(hand + sd * motor, -1.0, 1.0)

@@ -78,12 +78,14 @@ class NoiseConfig(StrictModel):
     drift_hz: tuple[float, ...] = (0.002, 0.01)
     drift_uM: float = Field(0.7, ge=0.0)
     drift_uM_sd: float = Field(0.1, ge=0.0)
+    drift_shared: float = Field(0.7, ge=0.0, le=1.0)  # share of drift variance common to all
     white_uM: float = Field(0.4, ge=0.0)
     white_uM_sd: float = Field(0.18, ge=0.0)
     od_white_sd: float = Field(0.002, ge=0.0)
     superficial_share_long: tuple[float, float] = (0.5, 0.9)
     regional_sd_ratio: float = Field(0.5, ge=0.0)
     cerebral_mayer_share: float = Field(0.25, ge=0.0)
+    task_superficial_uM: float = Field(0.05, ge=0.0)  # task-locked scalp HbO per unit demand
 
 
 class ArtifactConfig(StrictModel):

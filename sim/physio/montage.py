@@ -22,11 +22,12 @@ sphere fitted to the template gives the scalp, and each optode is named
 after its nearest 10-05 position for readers (``optode_table``).
 
 The ROI map assigns long channels by the 10-05 site nearest to their
-midpoint: anterior prefrontal cortex (APFC, Brodmann area 10: Fp, AFp and
-medial AF sites) and left/right dorsolateral prefrontal cortex (DLPFC, BA 9
-and 46: AF3-AF7, F3-F7 and their right homologues; Koessler et al. 2009,
-NeuroImage 44:1288, for the 10-20 ↔ Brodmann correspondence). Channels
-elsewhere belong to no ROI.
+midpoint (checked in that order): anterior prefrontal cortex (APFC,
+Brodmann area 10: Fp sites and the medial AFp, AF and AFF sites, numbers
+up to 4 or 2) and left/right dorsolateral prefrontal cortex (DLPFC, BA 9
+and 46: lateral AFp/AF sites 5-8, AFF and F sites 3-8; Koessler et al. 2009,
+NeuroImage 44:1288, for the 10-20 ↔ Brodmann correspondence). Channels over
+the FC/FFC rows (premotor) and the midline F sites belong to no ROI.
 """
 
 from __future__ import annotations
@@ -45,9 +46,9 @@ from .config import MontageConfig
 N_ROWS, N_COLS = 4, 8
 MISSING_CORNER = (0, N_COLS - 1)  # bottom-right: no detector there
 SHORT_SOURCES = (2, 3, 5, 7, 10, 12, 13, 16)  # sources that carry a short detector
-APFC_SITES = re.compile(r"^(Fp[z12]h?|AFp\w+|AF[z12]h?|AFFz|AFF[12]h)$")
-LDLPFC_SITES = re.compile(r"^(AF[357]h?|AFF[357]h?|F[357]h?|AFp[57]h?)$")
-RDLPFC_SITES = re.compile(r"^(AF[468]h?|AFF[468]h?|F[468]h?|AFp[68]h?)$")
+APFC_SITES = re.compile(r"^(Fp[z12]h?|AFp[z1-4]h?|AF[z1-4]h?|AFF[z12]h?)$")
+LDLPFC_SITES = re.compile(r"^(AFp[57]h?|AF[57]h?|AFF[357]h?|F[357]h?)$")
+RDLPFC_SITES = re.compile(r"^(AFp[68]h?|AF[68]h?|AFF[468]h?|F[468]h?)$")
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,9 @@ Components and default amplitudes follow Scarpa et al. 2013 (NeuroImage
   one oscillator each per participant, frequency drawn around its mean, with
   a slowly wandering instantaneous frequency (Ornstein-Uhlenbeck, relative
   SD ``frequency_wander_sd``, time constant 20 s);
-- slow drift: sinusoids at 0.002 and 0.01 Hz with random phase, per channel;
+- slow drift: sinusoids at 0.002 and 0.01 Hz with random phase, a share of
+  it (``drift_shared``) common to all channels (systemic very-low-frequency
+  oscillations), the rest per channel;
 - white noise per channel;
 - a superficial systemic signal — the sum of the oscillators plus a regional
   band-limited part (0.01-0.15 Hz) that differs between scalp regions, so that

@@ -42,7 +42,6 @@ from .workload import demand, draw_participant, recruitment
 
 PHYSIO_STREAM = 0x50485953  # "PHYS": keeps the physiology stream apart from trial streams
 MEAS_DATE = dt.datetime(2026, 1, 5, 9, 0, 0, tzinfo=dt.UTC)
-TASK_SUPERFICIAL_UM = 0.05  # task-locked scalp HbO per unit demand (µM)
 
 
 @dataclass(frozen=True)
@@ -209,7 +208,7 @@ def simulate_session(
     )
     nearest = _nearest_short(montage)
     share = np.where(short, 1.0, rng.uniform(*nz.superficial_share_long, n_pairs))
-    task_scalp = TASK_SUPERFICIAL_UM * block_regressors(
+    task_scalp = nz.task_superficial_uM * block_regressors(
         onsets, durations, demands[:, np.newaxis], n_times=n_times, sfreq=sfreq
     )[0]
     superficial_slow = slow_sys[np.newaxis, :] + regional[nearest] + task_scalp[np.newaxis, :]
@@ -220,9 +219,13 @@ def simulate_session(
     hbo += cerebral[:, None] * osc["mayer"][None, :]
     hbr += nz.systemic_hbr_ratio * cerebral[:, None] * osc["mayer"][None, :]
     drift_amp = np.abs(rng.normal(nz.drift_uM, nz.drift_uM_sd, n_pairs))
-    hbo += drift(rng, n_pairs, n_times, sfreq, freqs_hz=nz.drift_hz, amplitude=drift_amp)
-    hbr += drift(rng, n_pairs, n_times, sfreq, freqs_hz=nz.drift_hz, amplitude=drift_amp / 2)
-    white_sd = np.clip(rng.normal(nz.white_uM, nz.white_uM_sd, n_pairs), 0.05, None)
+    ones = np.ones(1)
+    for target, scale in ((hbo, 1.0), (hbr, 0.5)):
+        shared = drift(rng, 1, n_times, sfreq, freqs_hz=nz.drift_hz, amplitude=ones)
+        own = drift(rng, n_pairs, n_times, sfreq, freqs_hz=nz.drift_hz, amplitude=np.ones(n_pairs))
+        mix = np.sqrt(nz.drift_shared) * shared + np.sqrt(1.0 - nz.drift_shared) * own
+        target += scale * drift_amp[:, None] * mix
+    white_sd = np.abs(rng.normal(nz.white_uM, nz.white_uM_sd, n_pairs))
     hbo += white_sd[:, None] * rng.standard_normal((n_pairs, n_times))
     hbr += white_sd[:, None] / 2 * rng.standard_normal((n_pairs, n_times))
 

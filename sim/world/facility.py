@@ -20,12 +20,20 @@ from nirsflow.io._atomic import atomic_path
 
 from .config import FacilityConfig
 from .layout import _HEADINGS, obstacles, plan_sections, structure
-from .primitives import Primitive, PrimitiveArrays, aabb_distance, ray_hits, signed_distance
+from .primitives import (
+    Primitive,
+    PrimitiveArrays,
+    aabb_distance,
+    closest_point,
+    ray_hits,
+    signed_distance,
+)
 from .route import Route
 
 logger = logging.getLogger(__name__)
 
 _GROUP_CELL = 2.0  # m: queries spread wider than this are split into cells of this size
+_CACHE_PAD = 0.15  # m: margin of the cached broad-phase box (temporal coherence at 90 Hz)
 _COLOURS = {
     "wall": (120, 124, 128, 255), "floor": (90, 92, 96, 255), "roof": (90, 92, 96, 255),
     "floor_fill": (105, 108, 112, 255), "ceiling_fill": (105, 108, 112, 255),
@@ -57,6 +65,7 @@ class Facility:
         self.route_height = route_height
         self._arrays = PrimitiveArrays.from_primitives(primitives)
         self._all = np.arange(len(primitives))
+        self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
     def bounds(self) -> np.ndarray:
@@ -73,7 +82,9 @@ class Facility:
         half diagonal of the query points' bounding box, ``U = sdf(c) + r``
         bounds the answer for every point (the SDF is 1-Lipschitz), so a
         primitive whose AABB is farther than ``U`` from the box is skipped.
-        Widely spread queries are split into cells of 2 m first.
+        Widely spread queries are split into cells of 2 m first. The candidate
+        list of the last box, grown by 0.15 m, is reused while queries stay
+        inside it (a vehicle moves ~1 cm per 90 Hz tick).
 
         Parameters
         ----------
@@ -85,30 +96,61 @@ class Facility:
         ndarray of shape (m,)
             Signed distance, m.
         """
+        return self._nearest(points)[0]
+
+    def nearest(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance and the nearest point on the nearest solid.
+
+        Parameters
+        ----------
+        points : array-like of shape (m, 3)
+            World frame, m.
+
+        Returns
+        -------
+        distance : ndarray of shape (m,)
+            As :meth:`distance`, m.
+        closest : ndarray of shape (m, 3)
+            The nearest surface point of the nearest solid (for a point in
+            the water, the closest point of the facility); a point inside a
+            solid is returned as it is.
+        """
+        d, j = self._nearest(points)
+        pts = np.asarray(points, float)
+        return d, closest_point(pts, self._arrays, j)
+
+    def _nearest(self, points) -> tuple[np.ndarray, np.ndarray]:
         pts = np.asarray(points, float)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"points must have shape (m, 3), got {pts.shape}")
         if len(pts) == 0:
-            return np.zeros(0)
+            return np.zeros(0), np.zeros(0, int)
         lo, hi = pts.min(0), pts.max(0)
         if np.all(hi - lo <= _GROUP_CELL):
-            return self._distance_cluster(pts, lo, hi)
+            return self._nearest_cluster(pts, lo, hi)
         keys = np.floor(pts / _GROUP_CELL).astype(np.int64)
         _, inverse = np.unique(keys, axis=0, return_inverse=True)
         inverse = inverse.ravel()
-        out = np.empty(len(pts))
+        dist, which = np.empty(len(pts)), np.empty(len(pts), int)
         for g in range(inverse.max() + 1):
             sel = inverse == g
             sub = pts[sel]
-            out[sel] = self._distance_cluster(sub, sub.min(0), sub.max(0))
-        return out
+            dist[sel], which[sel] = self._nearest_cluster(sub, sub.min(0), sub.max(0))
+        return dist, which
 
-    def _distance_cluster(self, pts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        arr = self._arrays
-        mid = (lo + hi)[None] / 2
-        upper = signed_distance(mid, arr, self._all).min() + np.linalg.norm(hi - lo) / 2
-        cand = np.nonzero(aabb_distance(lo, hi, arr) <= max(upper, 0.0) + 1e-9)[0]
-        return signed_distance(pts, arr, cand).min(axis=1)
+    def _nearest_cluster(self, pts: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+        cached = self._cache
+        if cached is None or np.any(lo < cached[0]) or np.any(hi > cached[1]):
+            # candidates for a box grown by _CACHE_PAD serve every query inside it
+            lo_c, hi_c = lo - _CACHE_PAD, hi + _CACHE_PAD
+            arr = self._arrays
+            mid = (lo_c + hi_c)[None] / 2
+            upper = signed_distance(mid, arr, self._all).min() + np.linalg.norm(hi_c - lo_c) / 2
+            cand = np.nonzero(aabb_distance(lo_c, hi_c, arr) <= max(upper, 0.0) + 1e-9)[0]
+            cached = self._cache = (lo_c, hi_c, cand)
+        sdf = signed_distance(pts, self._arrays, cached[2])
+        k = sdf.argmin(axis=1)
+        return sdf[np.arange(len(pts)), k], cached[2][k]
 
     def raycast(self, origins, directions, max_dist: float = 20.0) -> np.ndarray:
         """Distance along rays to the first solid (``inf`` if none within ``max_dist``).

@@ -94,6 +94,8 @@ class PrimitiveArrays:
     aabb_min: np.ndarray  # [P, 3]
     aabb_max: np.ndarray  # [P, 3]
     axis_aligned_box: np.ndarray = field(repr=False)  # [P] bool: box with identity rotation
+    axis: np.ndarray = field(repr=False)  # [P] int: world axis of a cylinder (0, 1, 2), else -1
+    fast_kind: np.ndarray = field(repr=False)  # [P] 0 aligned box, 1 axis cylinder, 2 rotated
 
     @classmethod
     def from_primitives(cls, prims: tuple[Primitive, ...]) -> PrimitiveArrays:
@@ -103,8 +105,12 @@ class PrimitiveArrays:
         is_box = np.array([p.kind == "box" for p in prims])
         bounds = np.stack([p.aabb() for p in prims])
         aligned = is_box & np.all(np.abs(rot - np.eye(3)) < 1e-12, axis=(1, 2))
+        local_z = np.abs(rot[:, :, 2])  # world components of each local z axis
+        axis = np.where(~is_box & (local_z.max(axis=1) > 1 - 1e-12), local_z.argmax(axis=1), -1)
+        fast = np.where(aligned, 0, np.where(axis >= 0, 1, 2))
         return cls(is_box, np.stack([p.center for p in prims]), rot,
-                   np.stack([p.size for p in prims]), bounds[:, 0], bounds[:, 1], aligned)
+                   np.stack([p.size for p in prims]), bounds[:, 0], bounds[:, 1], aligned,
+                   axis, fast)
 
     def __len__(self) -> int:
         return len(self.is_box)
@@ -112,6 +118,9 @@ class PrimitiveArrays:
 
 def signed_distance(points: np.ndarray, arr: PrimitiveArrays, idx: np.ndarray) -> np.ndarray:
     """Signed distance of each point to each selected primitive.
+
+    Axis-aligned boxes and cylinders along a world axis (all that
+    :mod:`sim.world.layout` makes) take a fast path without rotations.
 
     Parameters
     ----------
@@ -126,21 +135,77 @@ def signed_distance(points: np.ndarray, arr: PrimitiveArrays, idx: np.ndarray) -
     ndarray of shape (M, K)
         Signed distance, m (negative inside the solid).
     """
-    # local coordinates: R^T (p - c), for every (point, primitive) pair
+    out = np.empty((len(points), len(idx)))
+    kind = arr.fast_kind[idx]
+    for code, kernel in ((0, _aligned_boxes), (1, _axis_cylinders), (2, _rotated)):
+        cols = np.nonzero(kind == code)[0]
+        if cols.size:
+            out[:, cols] = kernel(points, arr, idx[cols])
+    return out
+
+
+def _components(points, arr, idx):
+    c = arr.center[idx]
+    return [points[:, i : i + 1] - c[None, :, i] for i in range(3)]  # 3 × [M, K]
+
+
+def _aligned_boxes(points, arr, idx):
+    # per-component (M, K) arrays: reductions over a trailing axis of 3 are slow in NumPy
+    h = arr.size[idx]
+    qx, qy, qz = (np.abs(d) - h[None, :, i] for i, d in enumerate(_components(points, arr, idx)))
+    outside = np.sqrt(np.maximum(qx, 0.0) ** 2 + np.maximum(qy, 0.0) ** 2 + np.maximum(qz, 0.0) ** 2)
+    return outside + np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0)
+
+
+def _axis_cylinders(points, arr, idx):
+    dx, dy, dz = _components(points, arr, idx)
+    axis = arr.axis[idx][None]
+    along = np.where(axis == 0, dx, np.where(axis == 1, dy, dz))
+    qr = np.sqrt(np.maximum(dx * dx + dy * dy + dz * dz - along * along, 0.0)) - arr.size[idx, 0]
+    qz = np.abs(along) - arr.size[idx, 2]
+    outside = np.sqrt(np.maximum(qr, 0.0) ** 2 + np.maximum(qz, 0.0) ** 2)
+    return outside + np.minimum(np.maximum(qr, qz), 0.0)
+
+
+def _rotated(points, arr, idx):
     diff = points[:, None, :] - arr.center[idx][None]  # [M, K, 3]
     rot = arr.rotation[idx]  # [K, 3, 3]
     local = (diff[..., 0:1] * rot[None, :, 0] + diff[..., 1:2] * rot[None, :, 1]
              + diff[..., 2:3] * rot[None, :, 2])  # [M, K, 3] = R^T (p - c)
     size = arr.size[idx]  # [K, 3]
     is_box = arr.is_box[idx]  # [K]
-    # boxes
     q = np.abs(local) - size[None]
     d_box = np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
-    # cylinders
     qr = np.hypot(local[..., 0], local[..., 1]) - size[None, :, 0]
     qz = np.abs(local[..., 2]) - size[None, :, 2]
     d_cyl = np.hypot(np.maximum(qr, 0.0), np.maximum(qz, 0.0)) + np.minimum(np.maximum(qr, qz), 0.0)
     return np.where(is_box[None], d_box, d_cyl)
+
+
+def closest_point(points: np.ndarray, arr: PrimitiveArrays, idx: np.ndarray) -> np.ndarray:
+    """Closest point of primitive ``idx[i]`` to ``points[i]`` (the point itself if inside).
+
+    Parameters
+    ----------
+    points : ndarray of shape (M, 3)
+    arr : PrimitiveArrays
+    idx : ndarray of shape (M,) int
+
+    Returns
+    -------
+    ndarray of shape (M, 3)
+        World frame, m.
+    """
+    rot = arr.rotation[idx]  # [M, 3, 3]
+    local = np.einsum("mi,mij->mj", points - arr.center[idx], rot)
+    size = arr.size[idx]
+    box_q = np.clip(local, -size, size)
+    radial = np.linalg.norm(local[:, :2], axis=1)
+    scale = np.minimum(1.0, size[:, 0] / np.maximum(radial, 1e-300))
+    cyl_q = np.column_stack([local[:, 0] * scale, local[:, 1] * scale,
+                             np.clip(local[:, 2], -size[:, 2], size[:, 2])])
+    q = np.where(arr.is_box[idx][:, None], box_q, cyl_q)
+    return arr.center[idx] + np.einsum("mij,mj->mi", rot, q)
 
 
 def aabb_distance(lo: np.ndarray, hi: np.ndarray, arr: PrimitiveArrays) -> np.ndarray:

@@ -1,0 +1,124 @@
+"""Benchmark of the first-level GLM solvers against MNE-NIRS ``run_glm``.
+
+A 40-minute session at 10 Hz: 48 long and 8 short source-detector pairs
+(hbo + hbr: 112 channels), 12 conditions x 4 blocks of 20 s, AR(2) noise, a
+superficial component shared with the short channels, motion spikes. All
+solvers get the same design (conditions, linear drift, constant, mean short
+hbo and hbr); MNE-NIRS runs in the same process.
+
+Run: ``.venv/bin/python benchmarks/bench_glm.py [--minutes 40] [--repeat 1]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+
+import mne
+import numpy as np
+import pandas as pd
+from scipy.signal import lfilter
+
+
+def simulate(minutes: float, *, seed: int = 0) -> tuple[mne.io.RawArray, pd.DataFrame]:
+    """A haemoglobin RawArray (mol/L) and its events."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    fs = 10.0
+    n = int(minutes * 60 * fs)
+    conds = [f"{m}/{d}" for m in ("ego", "exo", "hap") for d in ("0", "0.2", "0.5", "1.0")]
+    order = rng.permutation(np.repeat(conds, 4))
+    onsets = 20.0 + np.arange(order.size) * (minutes * 60 - 60) / order.size
+    events = pd.DataFrame({"onset": onsets, "duration": 20.0, "trial_type": order})
+    n_long, n_short = 48, 8
+    names, types, locs = [], [], []
+    for pair in range(n_long + n_short):
+        short = pair >= n_long
+        src = np.array([0.01 * (pair % 8), 0.01 * (pair // 8), 0.0])
+        det = src + np.array([0.008 if short else 0.03, 0.0, 0.0])
+        for chroma in ("hbo", "hbr"):
+            names.append(f"S{pair + 1}_D{pair + 1} {chroma}")
+            types.append(chroma)
+            loc = np.zeros(12)
+            loc[:3], loc[3:6], loc[6:9] = (src + det) / 2, src, det
+            locs.append(loc)
+    info = mne.create_info(names, fs, types)
+    for ch, loc in zip(info["chs"], locs):
+        ch["loc"][:] = loc
+    from nirsflow.glm import condition_regressors
+
+    X = condition_regressors(events, np.arange(n) / fs).to_numpy()
+    superficial = lfilter([1.0], [1.0, -0.98], rng.standard_normal(n)) * 0.3
+    data = np.empty((len(names), n))
+    for i, t in enumerate(types):
+        noise = lfilter([1.0], [1.0, -1.5, 0.56], rng.standard_normal(n))
+        spikes = (rng.random(n) < 1 / 600) * rng.normal(0, 15, n)
+        amp = rng.normal(0.5, 0.3, X.shape[1]) * (1 if t == "hbo" else -0.4)
+        data[i] = X @ amp + superficial * (1.0 + 0.2 * rng.standard_normal()) + noise + spikes
+    return mne.io.RawArray(data * 1e-7, info, verbose=False), events
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=40.0)
+    parser.add_argument("--repeat", type=int, default=1)
+    args = parser.parse_args()
+    warnings.filterwarnings("ignore")
+    from mne_nirs.statistics import run_glm
+
+    from nirsflow.config import GLMConfig
+    from nirsflow.glm import fit_ar, fit_ar_irls, fit_glm, fit_ols, make_design_matrix
+
+    raw, events = simulate(args.minutes)
+    fs = raw.info["sfreq"]
+    design = make_design_matrix(raw, events, GLMConfig())
+    types = np.array(raw.get_channel_types())
+    data = raw.get_data()
+    short = np.array([n.startswith(tuple(f"S{p}_" for p in range(49, 57))) for n in raw.ch_names])
+    for chroma in ("hbo", "hbr"):
+        design[f"short_mean_{chroma}"] = data[short & (types == chroma)].mean(axis=0)
+    X, Y = design.to_numpy(), data.T
+    k = len(events["trial_type"].unique())
+    print(f"{Y.shape[1]} channels x {Y.shape[0]} samples ({args.minutes:g} min at {fs:g} Hz), "
+          f"{X.shape[1]} regressors ({k} conditions)")
+
+    def best(fn):
+        times = []
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            out = fn()
+            times.append(time.perf_counter() - t0)
+        return min(times), out
+
+    t_mols, ref_ols = best(lambda: run_glm(raw, design, noise_model="ols"))
+    t_mar5, ref_ar5 = best(lambda: run_glm(raw, design, noise_model="ar5"))
+    t_ols, ols = best(lambda: fit_ols(X, Y))
+    t_ar5, ar5 = best(lambda: fit_ar(X, Y, pmax=5, order=5))
+    t_arp, _ = best(lambda: fit_ar(X, Y, pmax=int(round(4 * fs))))
+    t_irls, irls = best(lambda: fit_ar_irls(X, Y, pmax=int(round(4 * fs))))
+    t_full, _ = best(lambda: fit_glm(raw, events, GLMConfig()))
+
+    def theta(res):
+        return np.array([res.data[name].theta[:, 0] for name in raw.ch_names])
+
+    def se(res):
+        return np.array([np.sqrt(np.diag(res.data[n].vcov())) for n in raw.ch_names])
+
+    d_ols = np.abs(ols.beta - theta(ref_ols)).max() / np.abs(theta(ref_ols)).max()
+    d_ar5 = (np.abs(ar5.beta - theta(ref_ar5)) / se(ref_ar5)).max()
+    print(f"{'solver':34s} {'time (s)':>9s} {'ratio':>8s}")
+    print(f"{'mne-nirs run_glm ols':34s} {t_mols:9.3f}")
+    print(f"{'mne-nirs run_glm ar5':34s} {t_mar5:9.3f}")
+    print(f"{'nirsflow OLS':34s} {t_ols:9.3f} {t_mols / t_ols:7.1f}x  (vs mne-nirs ols; goal >= 20x)")
+    print(f"{'nirsflow AR(5)':34s} {t_ar5:9.3f} {t_mar5 / t_ar5:7.1f}x  (vs mne-nirs ar5)")
+    print(f"{'nirsflow AR(p), BIC p <= 4 fs':34s} {t_arp:9.3f} {t_mar5 / t_arp:7.1f}x  (vs mne-nirs ar5)")
+    print(f"{'nirsflow AR-IRLS, Pmax = 4 fs':34s} {t_irls:9.3f} {t_mar5 / t_irls:7.1f}x  (vs mne-nirs ar5; goal >= 5x)")
+    print(f"{'nirsflow fit_glm (design+nearest)':34s} {t_full:9.3f}")
+    print(f"largest beta difference, OLS vs mne-nirs ols: {d_ols:.2e} (relative to max |beta|)")
+    print(f"largest beta difference, AR(5) vs mne-nirs ar5: {d_ar5:.3f} SE "
+          "(Yule-Walker + k-means binned AR vs our LS AR; start-up of the whitening)")
+    print(f"AR-IRLS mean outer iterations: {irls.n_iter.mean():.1f}, mean AR order {irls.ar_order.mean():.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,234 @@
+"""The simulated BlueROV2 Heavy: one MuJoCo model with the facility, stepped with Fossen forces."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from ..world import Facility
+from .config import VehicleConfig
+from .hydrodynamics import Hydrodynamics
+from .thrusters import (
+    DIRECTIONS,
+    POSITIONS,
+    allocation_matrix,
+    inputs_for_thrust,
+    inverse_thrust_table,
+    max_thrust,
+    mixing_matrix,
+    thrust,
+)
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """The vehicle at one instant.
+
+    Attributes
+    ----------
+    time : float
+        Simulation time since :meth:`Vehicle.reset`, s.
+    position : ndarray of shape (3,)
+        Body origin (= CG), world frame, m.
+    orientation : ndarray of shape (4,)
+        Body-to-world rotation as a unit quaternion (x, y, z, w).
+    linear_velocity : ndarray of shape (3,)
+        World frame, m/s.
+    angular_velocity : ndarray of shape (3,)
+        World frame, rad/s (its z is the yaw rate).
+    body_velocity : ndarray of shape (6,)
+        Fossen's ν = (u, v, w, p, q, r), body frame FLU, m/s and rad/s.
+    in_collision : bool
+        Whether the hull touches or penetrates the facility (a MuJoCo contact
+        between the hull geom and a facility geom).
+    """
+
+    time: float
+    position: np.ndarray
+    orientation: np.ndarray
+    linear_velocity: np.ndarray
+    angular_velocity: np.ndarray
+    body_velocity: np.ndarray
+    in_collision: bool
+
+    def rotation(self) -> np.ndarray:
+        """Body-to-world rotation matrix, shape (3, 3)."""
+        x, y, z, w = self.orientation
+        return np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ])
+
+    @property
+    def yaw(self) -> float:
+        """Heading, rad (z-y-x Euler angle)."""
+        x, y, z, w = self.orientation
+        return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def model_xml(facility: Facility | None, cfg: VehicleConfig) -> str:
+    """MJCF of the vehicle (a free body with a box hull) inside the facility's static geoms."""
+    hx, hy, hz = (s / 2 for s in cfg.hull_size)
+    sites = "\n".join(
+        f'<site name="thruster_{i}" pos="{p[0]:g} {p[1]:g} {p[2]:g}" size="0.02"/>'
+        for i, p in enumerate(POSITIONS))
+    geoms = facility.mjcf_geoms() if facility is not None else ""
+    ix, iy, iz = cfg.inertia
+    return f"""<mujoco model="bluerov2_heavy">
+<option timestep="{1.0 / cfg.physics_hz:.12g}" gravity="0 0 0" density="0" viscosity="0"/>
+<worldbody>
+{geoms}
+<body name="rov" pos="0 0 0">
+<freejoint name="rov"/>
+<inertial pos="0 0 0" mass="{cfg.mass:g}" diaginertia="{ix:g} {iy:g} {iz:g}"/>
+<geom name="hull" type="box" size="{hx:g} {hy:g} {hz:g}" contype="1" conaffinity="2"
+      friction="{cfg.friction:g} 0.005 0.0001" rgba="0.1 0.3 0.8 1"/>
+{sites}
+</body>
+</worldbody>
+</mujoco>
+"""
+
+
+class Vehicle:
+    """A BlueROV2 Heavy in a facility (or in open water when ``facility`` is None).
+
+    Parameters
+    ----------
+    facility : Facility or None
+        Its primitive geoms become static collision geoms of the model.
+    config : VehicleConfig, optional
+    physics_hz : int, optional
+        Overrides ``config.physics_hz`` (the trial loop passes its own rate).
+
+    Notes
+    -----
+    Each physics step applies, through ``xfrc_applied``, the wrench of
+    :class:`~sim.vehicle.hydrodynamics.Hydrodynamics` (thrusters, buoyancy and
+    restoring moments, added mass, linear and quadratic damping).
+    """
+
+    def __init__(self, facility: Facility | None, config: VehicleConfig | None = None, *,
+                 physics_hz: int | None = None) -> None:
+        cfg = VehicleConfig() if config is None else config
+        if physics_hz is not None:
+            cfg = cfg.model_copy(update={"physics_hz": int(physics_hz)})
+            VehicleConfig.model_validate(cfg.model_dump())
+        self.config = cfg
+        self.model = mujoco.MjModel.from_xml_string(model_xml(facility, cfg))
+        self.data = mujoco.MjData(self.model)
+        self._body = self.model.body("rov").id
+        self._hull = self.model.geom("hull").id
+        self._hydro = Hydrodynamics.from_config(cfg)
+        self._alloc = allocation_matrix()
+        self._f_max = max_thrust(cfg.thrust_curve, cfg.thrust_scale)
+        self._mix = mixing_matrix(self._alloc, self._f_max)
+        self._inverse = inverse_thrust_table(cfg.thrust_curve, cfg.thrust_scale)
+        self._stab = np.linalg.pinv(self._alloc)[:, 3:5]  # thrust (N) per N·m of roll, pitch
+        self._stab_peak = tuple(float(x) for x in np.abs(self._stab).max(axis=0))
+        self._pilot, self._torque = np.zeros(len(POSITIONS)), (0.0, 0.0)
+        self.reset(np.zeros(3), 0.0)
+
+    @property
+    def time(self) -> float:
+        """Simulation time since the last reset, s."""
+        return float(self.data.time)
+
+    @property
+    def dt(self) -> float:
+        """Physics time step, s."""
+        return float(self.model.opt.timestep)
+
+    def reset(self, position, yaw: float) -> None:
+        """Put the vehicle at rest at ``position`` (m) with heading ``yaw`` (rad), level; time 0."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:3] = np.asarray(position, float)
+        self.data.qpos[3:7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+        mujoco.mj_forward(self.model, self.data)
+
+    def thruster_inputs(self, command) -> np.ndarray:
+        """Normalised thruster inputs V (8,) for a pilot command (surge, sway, heave, yaw) ∈ [−1, 1]."""
+        return inputs_for_thrust(self._pilot_thrust(command), self._inverse)
+
+    def _pilot_thrust(self, command) -> np.ndarray:
+        cmd = np.clip(np.asarray(command, float), -1.0, 1.0)
+        f = self._mix @ cmd
+        peak = np.abs(f).max()
+        return f * (self._f_max / peak) if peak > self._f_max else f
+
+    def step(self, command, n_substeps: int = 1) -> None:
+        """Advance ``n_substeps`` physics steps holding a pilot command.
+
+        Parameters
+        ----------
+        command : array-like of shape (4,)
+            Surge, sway, heave, yaw, each normalised to [−1, 1] (clipped).
+        n_substeps : int, default=1
+            Number of physics steps of ``1/physics_hz`` s.
+        """
+        cfg, hydro = self.config, self._hydro
+        pilot = thrust(self.thruster_inputs(command), cfg.thrust_curve, cfg.thrust_scale)  # = demand
+        pilot_wrench = (self._alloc @ pilot).tolist()
+        pilot_peak = float(np.abs(pilot).max())
+        d, body = self.data, self._body
+        kp, kd = cfg.stabilize_kp, cfg.stabilize_kd
+        s_roll, s_pitch = self._stab_peak
+        torque = (0.0, 0.0)
+        for _ in range(int(n_substeps)):
+            rot = d.xmat[body].reshape(3, 3)
+            nu = (rot.T @ d.qvel[:3]).tolist() + d.qvel[3:6].tolist()
+            tau = pilot_wrench
+            if cfg.stabilize:
+                roll = math.atan2(rot[2, 1], rot[2, 2])
+                pitch = -math.asin(max(-1.0, min(1.0, float(rot[2, 0]))))
+                torque = (-kp * roll - kd * nu[3], -kp * pitch - kd * nu[4])
+                if pilot_peak + s_roll * abs(torque[0]) + s_pitch * abs(torque[1]) <= self._f_max:
+                    # B·pinv(B) = I: the hold adds exactly its roll and pitch torque
+                    tau = pilot_wrench[:3] + [pilot_wrench[3] + torque[0],
+                                              pilot_wrench[4] + torque[1], pilot_wrench[5]]
+                else:
+                    f = np.clip(pilot + self._stab @ np.array(torque), -self._f_max, self._f_max)
+                    tau = (self._alloc @ f).tolist()
+            w = hydro.wrench(nu, rot, tau)
+            d.xfrc_applied[body, :3] = rot @ w[:3]
+            d.xfrc_applied[body, 3:] = rot @ w[3:]
+            mujoco.mj_step(self.model, d)
+        self._pilot, self._torque = pilot, torque
+
+    @property
+    def thrust(self) -> np.ndarray:
+        """Thrust of each thruster during the last physics step, N, shape (8,)."""
+        return np.clip(self._pilot + self._stab @ np.array(self._torque), -self._f_max, self._f_max)
+
+    def in_collision(self) -> bool:
+        """Whether the hull is in contact with the facility now."""
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return False
+        g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
+        return bool(np.any(((g1 == self._hull) | (g2 == self._hull)) & (d.contact.dist[:n] <= 0.0)))
+
+    def state(self) -> VehicleState:
+        """The current :class:`VehicleState`."""
+        d = self.data
+        rot = d.xmat[self._body].reshape(3, 3)
+        w, x, y, z = d.qpos[3:7]
+        omega_b = d.qvel[3:6].copy()
+        v_w = d.qvel[:3].copy()
+        return VehicleState(
+            time=float(d.time),
+            position=d.qpos[:3].copy(),
+            orientation=np.array([x, y, z, w]) / math.sqrt(w * w + x * x + y * y + z * z),
+            linear_velocity=v_w,
+            angular_velocity=rot @ omega_b,
+            body_velocity=np.concatenate([rot.T @ v_w, omega_b]),
+            in_collision=self.in_collision(),
+        )
+
+
+__all__ = ["DIRECTIONS", "POSITIONS", "Vehicle", "VehicleState", "model_xml"]

@@ -1,0 +1,162 @@
+"""Tests for sim.trial: the closed loop on the small facility, its log, its seeds, its delays."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nirsflow.errors import UserError
+from nirsflow.io.trial_log import read_trial_log
+from sim.link import LinkConfig
+from sim.trial import TrialConfig, TrialSpec, run_trial
+
+SMALL = TrialConfig(facility="small", timeout_s=150.0)
+
+
+def _spec(modality="egocentric", delay=0.0, index=1, run=1, seed=7, onset=0.0):
+    return TrialSpec(
+        participant=f"{index:02d}", participant_index=index, run=run, modality=modality,
+        delay_s=delay, study_seed=seed, session_onset_s=onset,
+    )
+
+
+@pytest.fixture(scope="module")
+def haptic_trial(tmp_path_factory):
+    """One haptic trial at 0.5 s delay on the small facility, with a session onset."""
+    out = tmp_path_factory.mktemp("trial") / "haptic.mcap"
+    summary = run_trial(_spec("haptic", 0.5, onset=12.5), config=SMALL, out=out)
+    return summary, read_trial_log(out), out
+
+
+def test_trial_completes_and_log_is_complete(haptic_trial):
+    summary, log, _ = haptic_trial
+    assert summary.complete and not summary.timed_out
+    assert 20.0 < summary.completion_time_s < 150.0
+    assert not log.truncated
+    events = [e for e in log.sync["event"]]
+    assert events[0] == "trial_start" and events[-1] == "target_reached"
+    # 90 Hz state, command and haptics; log time = session onset + simulation time
+    t = log.state.t
+    assert t[0] == pytest.approx(12.5)
+    assert np.allclose(np.diff(t), 1 / 90, atol=1e-6)
+    assert len(log.command.t) == len(t) == len(log.haptics.t)
+    assert t[-1] - 12.5 == pytest.approx(summary.completion_time_s, abs=1e-6)
+    meta = log.trial
+    assert meta["modality"] == "haptic" and meta["delay"] == 0.5
+    assert meta["delay_split"]["control"] == pytest.approx(0.25)
+    assert meta["delay_split"]["telemetry"] == pytest.approx(0.25)
+    assert meta["seeds"]["trial"] == [7, 1, 1]
+
+
+def test_summary_matches_the_analysis_of_its_own_log(haptic_trial):
+    # nirsflow.behaviour is an independent implementation of the paper's metrics
+    from nirsflow.behaviour import trial_metrics
+
+    summary, log, _ = haptic_trial
+    m = trial_metrics(log)
+    assert m["completion_time_s"] == pytest.approx(summary.completion_time_s, abs=0.02)
+    assert m["collision_rate_pct"] == pytest.approx(summary.collision_rate_pct, abs=0.05)
+    assert m["rmse_m"] == pytest.approx(summary.rmse_m, rel=0.02)
+
+
+def test_applied_command_is_the_issued_one_one_control_delay_earlier(haptic_trial):
+    _, log, _ = haptic_trial
+    t = np.round((log.command.t - 12.5) * 1e9).astype(np.int64)
+    issued, applied = log.command.issued, log.command.applied  # (n, 4)
+    delay_ns = 250_000_000
+    # issued changes only at operator ticks (30 Hz), all of which are log ticks
+    idx = np.searchsorted(t, t - delay_ns, side="right") - 1
+    late = t >= delay_ns
+    np.testing.assert_array_equal(applied[late], issued[idx[late]])
+    assert np.all(applied[~late] == 0.0)
+    assert np.any(issued != 0)
+
+
+def test_haptic_cues_are_felt_one_telemetry_delay_late(haptic_trial):
+    _, log, _ = haptic_trial
+    onsets = log.sync[log.sync["event"] == "haptic_onset"]
+    assert len(onsets) > 0
+    # the first cue is felt 0.25 s after the vehicle's clearance fell below d_thresh
+    d_thresh = SMALL.haptics.d_thresh
+    clearance = np.asarray(log.haptics.clearance, float)
+    first_close = log.haptics.t[np.flatnonzero(np.nanmin(clearance, axis=1) < d_thresh)[0]]
+    assert float(onsets["t"].iloc[0]) - first_close == pytest.approx(0.25, abs=1e-6)
+
+
+def test_same_seed_same_bytes(tmp_path):
+    cfg = SMALL.model_copy(update={"timeout_s": 8.0})
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    run_trial(_spec("exocentric", 0.2), config=cfg, out=a)
+    run_trial(_spec("exocentric", 0.2), config=cfg, out=b)
+    assert a.read_bytes() == b.read_bytes()
+    c = tmp_path / "c.mcap"
+    run_trial(_spec("exocentric", 0.2, run=2), config=cfg, out=c)
+    assert c.read_bytes() != a.read_bytes()
+    la, lc = read_trial_log(a), read_trial_log(c)
+    assert la.trial["traits"] == lc.trial["traits"]  # same participant, same traits
+    assert len(la.viewpoint.t) == pytest.approx(8 * 10, abs=3)  # 10 Hz viewpoint
+
+
+def test_timeout_is_flagged(tmp_path):
+    cfg = SMALL.model_copy(update={"timeout_s": 3.0})
+    out = tmp_path / "t.mcap"
+    s = run_trial(_spec(), config=cfg, out=out)
+    assert s.timed_out and not s.complete and s.completion_time_s is None
+    assert s.duration_s == pytest.approx(3.0)
+    log = read_trial_log(out)
+    assert list(log.sync["event"])[-1] == "timeout"
+
+
+def test_delay_split_each(tmp_path):
+    cfg = SMALL.model_copy(update={"timeout_s": 2.0, "link": LinkConfig(split="each")})
+    out = tmp_path / "e.mcap"
+    run_trial(_spec(delay=0.5), config=cfg, out=out)
+    split = read_trial_log(out).trial["delay_split"]
+    assert split["mode"] == "each" and split["control"] == split["telemetry"] == 0.5
+
+
+def test_bad_spec_is_a_user_error(tmp_path):
+    with pytest.raises(UserError):
+        run_trial(_spec(modality="telepathic"), config=SMALL, out=tmp_path / "x.mcap")
+    with pytest.raises(UserError):
+        run_trial(_spec(delay=-1.0), config=SMALL, out=tmp_path / "x.mcap")
+    assert not (tmp_path / "x.mcap").exists()
+
+
+def test_rates_must_divide_physics_rate():
+    with pytest.raises(ValueError):
+        TrialConfig(physics_hz=400, log_hz=90)
+
+
+# --- behaviour sanity (issue 5, point 8): not calibration ------------------------------
+
+SEEDS = (11, 12, 13)
+
+
+@pytest.fixture(scope="module")
+def sanity_runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sanity")
+    out = {}
+    for modality, delay in (("egocentric", 0.0), ("egocentric", 1.0), ("haptic", 0.0)):
+        out[modality, delay] = [
+            run_trial(_spec(modality, delay, index=i, seed=s), config=SMALL, out=root / f"{modality}{delay}{s}.mcap")
+            for i, s in enumerate(SEEDS, start=1)
+        ]
+    return out
+
+
+def test_large_delay_costs_the_egocentric_operator(sanity_runs):
+    fast, slow = sanity_runs["egocentric", 0.0], sanity_runs["egocentric", 1.0]
+    t0 = np.mean([s.duration_s for s in fast])
+    t1 = np.mean([s.duration_s for s in slow])
+    c0 = np.mean([s.collision_rate_pct for s in fast])
+    c1 = np.mean([s.collision_rate_pct for s in slow])
+    assert t1 > t0 or c1 > c0
+    assert t1 > t0  # in fact both slower ...
+    assert all(s.complete for s in fast)
+
+
+def test_haptic_operator_keeps_more_clearance(sanity_runs):
+    ego = np.mean([s.mean_clearance_m for s in sanity_runs["egocentric", 0.0]])
+    hap = np.mean([s.mean_clearance_m for s in sanity_runs["haptic", 0.0]])
+    assert hap > ego

@@ -1,0 +1,165 @@
+"""Tests of sim.vehicle against closed-form solutions of Fossen's model.
+
+The references are solved here, independently of the simulator's code:
+steady speeds from the damping quadratic (np.roots), initial acceleration
+from Newton with the added mass, the roll period from the restoring
+stiffness, the thrust from the T200 polynomial (np.polyval).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from sim.vehicle import Vehicle, VehicleConfig
+from sim.vehicle.thrusters import DIRECTIONS, allocation_matrix
+from sim.world import build_facility, preset
+
+CFG = VehicleConfig()
+NEUTRAL = VehicleConfig(displaced_volume=CFG.mass / CFG.water_density)
+
+
+def _thrust_ref(inputs: np.ndarray) -> np.ndarray:
+    c9, c7, c5, c3, c1 = CFG.thrust_curve
+    return np.polyval([c9, 0, c7, 0, c5, 0, c3, 0, c1, 0], inputs)
+
+
+def _steady(lin: float, quad: float, force: float) -> float:
+    roots = np.roots([quad, lin, -force]) if quad else np.array([force / lin])
+    return float(roots[np.isreal(roots) & (roots.real > 0)].real[0])
+
+
+def _run(vehicle: Vehicle, command, seconds: float) -> None:
+    ticks = int(round(seconds * 90))
+    for _ in range(ticks):
+        vehicle.step(command, vehicle.config.physics_hz // 90)
+
+
+@pytest.mark.parametrize(("axis", "command"), [(0, [0.6, 0, 0, 0]), (1, [0, 0.5, 0, 0])])
+def test_constant_thrust_reaches_analytic_steady_speed(axis, command):
+    v = Vehicle(None, NEUTRAL)
+    force = float(_thrust_ref(v.thruster_inputs(command)) @ DIRECTIONS[:, axis])
+    expected = _steady(CFG.linear_damping[axis], CFG.quadratic_damping[axis], force)
+    _run(v, command, 12.0)
+    s = v.state()
+    assert s.body_velocity[axis] == pytest.approx(expected, rel=2e-3)
+    assert abs(s.body_velocity[5]) < 1e-3  # no spurious yaw
+
+
+def test_initial_acceleration_includes_added_mass():
+    v = Vehicle(None, NEUTRAL)
+    command = [0.8, 0, 0, 0]
+    force = float(_thrust_ref(v.thruster_inputs(command)) @ DIRECTIONS[:, 0])
+    v.step(command, 1)
+    accel = v.state().body_velocity[0] / v.dt
+    assert accel == pytest.approx(force / (CFG.mass + CFG.added_mass[0]), rel=1e-6)
+    assert accel < 0.8 * force / CFG.mass  # MuJoCo alone would give F/m
+
+
+@pytest.mark.parametrize("net_buoyancy", [2.0, None])
+def test_released_vehicle_reaches_buoyancy_terminal_velocity(net_buoyancy):
+    if net_buoyancy is None:  # the identified vehicle: 0.98 N heavy
+        cfg = VehicleConfig(stabilize=False)
+    else:
+        volume = (CFG.mass * CFG.gravity + net_buoyancy) / (CFG.water_density * CFG.gravity)
+        cfg = VehicleConfig(displaced_volume=volume, stabilize=False)
+    net = cfg.water_density * cfg.gravity * cfg.displaced_volume - cfg.mass * cfg.gravity
+    expected = math.copysign(_steady(CFG.linear_damping[2], CFG.quadratic_damping[2], abs(net)), net)
+    v = Vehicle(None, cfg)
+    _run(v, [0, 0, 0, 0], 10.0)
+    s = v.state()
+    assert s.linear_velocity[2] == pytest.approx(expected, rel=1e-3)
+    np.testing.assert_allclose(s.orientation, [0, 0, 0, 1], atol=1e-9)
+
+
+def _tilt(v: Vehicle, roll: float = 0.0, pitch: float = 0.0) -> None:
+    q = np.zeros(4)
+    mujoco.mju_euler2Quat(q, np.array([roll, pitch, 0.0]), "xyz")
+    v.data.qpos[3:7] = q
+    mujoco.mj_forward(v.model, v.data)
+
+
+def _roll_pitch(v: Vehicle) -> tuple[float, float]:
+    rot = v.state().rotation()
+    return math.atan2(rot[2, 1], rot[2, 2]), -math.asin(rot[2, 0])
+
+
+def test_attitude_returns_level_by_restoring_moment():
+    v = Vehicle(None, NEUTRAL.model_copy(update={"stabilize": False}))
+    _tilt(v, pitch=0.3)
+    _run(v, [0, 0, 0, 0], 12.0)
+    assert abs(_roll_pitch(v)[1]) < 5e-3
+
+
+def test_roll_period_matches_restoring_stiffness():
+    cfg = NEUTRAL.model_copy(update={"stabilize": False})
+    v = Vehicle(None, cfg)
+    _tilt(v, roll=0.03)
+    buoyancy = cfg.water_density * cfg.gravity * cfg.displaced_volume
+    omega = math.sqrt(buoyancy * cfg.center_of_buoyancy[2] / (cfg.inertia[0] + cfg.added_mass[0 + 3]))
+    rolls, times = [], []
+    for _ in range(8 * 90):
+        v.step([0, 0, 0, 0], 4)
+        rolls.append(_roll_pitch(v)[0])
+        times.append(v.time)
+    rolls, times = np.array(rolls), np.array(times)
+    down = np.nonzero((rolls[:-1] > 0) & (rolls[1:] <= 0))[0]
+    t_cross = times[down] - rolls[down] * (times[down + 1] - times[down]) / (rolls[down + 1] - rolls[down])
+    period = np.diff(t_cross).mean()
+    assert period == pytest.approx(2 * math.pi / omega, rel=1e-2)
+
+
+def test_stabilize_holds_level_in_full_surge():
+    v = Vehicle(None, NEUTRAL)
+    _run(v, [1, 0, 0, 0], 5.0)
+    roll, pitch = _roll_pitch(v)
+    assert abs(roll) < 0.01 and abs(pitch) < 0.03
+
+
+def test_surge_mix_cancels_pitch_moment():
+    v = Vehicle(None)
+    inputs = v.thruster_inputs([1.0, 0, 0, 0])
+    assert np.abs(inputs).max() <= 1.0
+    wrench = allocation_matrix() @ _thrust_ref(inputs)
+    np.testing.assert_allclose(wrench[[1, 2, 3, 4, 5]], 0.0, atol=1e-6)
+    assert wrench[0] > 0
+
+
+def test_frames_and_reset():
+    v = Vehicle(None, NEUTRAL)
+    v.reset([1.0, 2.0, 3.0], math.pi / 2)
+    s = v.state()
+    assert s.time == 0.0 and s.yaw == pytest.approx(math.pi / 2)
+    np.testing.assert_allclose(s.position, [1, 2, 3])
+    _run(v, [0.5, 0, 0, 0.0], 3.0)
+    s = v.state()
+    assert s.linear_velocity[1] > 0.3 and abs(s.linear_velocity[0]) < 1e-3  # forward = +y
+    assert np.linalg.norm(s.orientation) == pytest.approx(1.0)
+    assert v.time == pytest.approx(3.0)
+    _run(v, [0, 0, 0, 0.5], 2.0)
+    s = v.state()
+    assert s.angular_velocity[2] > 0.1  # positive yaw command turns left (counter-clockwise)
+    np.testing.assert_allclose(s.angular_velocity, s.rotation() @ s.body_velocity[3:], atol=1e-12)
+
+
+def test_wall_contact_is_a_collision_and_stops_the_vehicle():
+    fac = build_facility(preset("small"), seed=3)
+    v = Vehicle(fac, physics_hz=360)
+    v.reset(fac.route.start_position, fac.route.start_yaw)
+    assert not v.state().in_collision
+    touched = []
+    for _ in range(6 * 90):
+        v.step([0, 1, 0, 0], 4)  # sway left into the corridor wall
+        touched.append(v.state().in_collision)
+    assert any(touched)
+    wall_y = fac.route.start_position[1] + 1.0  # corridor of the small preset: 2 m wide
+    assert v.state().position[1] + CFG.hull_size[1] / 2 < wall_y + 0.02
+
+
+def test_physics_rate_override_is_validated():
+    assert Vehicle(None, physics_hz=500).dt == pytest.approx(1 / 500)
+    with pytest.raises(ValueError):
+        Vehicle(None, physics_hz=50)
