@@ -24,7 +24,9 @@ import concurrent.futures as cf
 import json
 import logging
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +45,8 @@ from .io.trial_log import read_trial_log
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ParticipantResult", "analyse_participant", "analyse_study", "assemble_measures"]
+__all__ = ["ParticipantResult", "analyse_participant", "analyse_study", "assemble_measures",
+           "participant_trials", "study_trials"]
 
 _CHROMA_MEASURE = {"hbo": "hbo_beta", "hbr": "hbr_beta"}
 MEASURE_ORDER = (*BEHAVIOUR_MEASURES, *_CHROMA_MEASURE.values())
@@ -52,7 +55,7 @@ MEASURE_ORDER = (*BEHAVIOUR_MEASURES, *_CHROMA_MEASURE.values())
 
 @dataclass(frozen=True)
 class ParticipantResult:
-    """What one participant's analysis gives (picklable: tables and dicts only).
+    """What one participant's fNIRS analysis gives (picklable: tables and dicts only).
 
     Attributes
     ----------
@@ -63,9 +66,6 @@ class ParticipantResult:
         Channel betas: ch_name, chroma, condition, beta, se, t, p, dof, method.
     roi : DataFrame
         ROI betas: roi, condition, chroma, beta, n_channels, weight_sum.
-    trials : DataFrame
-        One row per trial log: participant, run, modality, delay, truncated and
-        the measures of :func:`nirsflow.behaviour.trial_metrics`.
     summary : dict
         The preprocessing summary (JSON-serialisable).
     """
@@ -74,7 +74,6 @@ class ParticipantResult:
     qc: pd.DataFrame
     glm: pd.DataFrame
     roi: pd.DataFrame
-    trials: pd.DataFrame
     summary: dict
 
 
@@ -89,7 +88,7 @@ def _route_key(log) -> bytes:
 def _check_log_condition(log, row) -> None:
     """The log's own ``trial`` metadata must agree with the events file."""
     mod, delay = log.trial.get("modality"), log.trial.get("delay")
-    if mod is not None and str(mod) != row.modality:
+    if mod is not None and str(mod).lower() != row.modality:
         raise UserError(f"trial log is {mod} but the events file says {row.modality} "
                         f"for run {row.run}", path=log.path)
     if delay is not None and not np.isclose(float(delay), row.delay):
@@ -97,12 +96,16 @@ def _check_log_condition(log, row) -> None:
                         f"{row.delay:g} s for run {row.run}", path=log.path)
 
 
-def participant_trials(participant: Participant, *, centerlines: dict | None = None
+def participant_trials(participant: Participant, *, centerlines: dict | None = None,
+                       keep_paths: bool = False
                        ) -> tuple[pd.DataFrame, dict[bytes, list[np.ndarray]]]:
     """Behaviour of each trial log of one participant, and its paths by route.
 
-    ``centerlines`` maps a route key to the polyline to take RMSE from (the
-    consensus option); other routes use their own centerline.
+    Returns one row per trial log (participant, run, modality, delay,
+    truncated and the measures of :func:`nirsflow.behaviour.trial_metrics`)
+    and, if ``keep_paths``, the traversal positions of its complete trials by
+    route. ``centerlines`` maps a route key to the polyline to take RMSE from
+    (the consensus option); other routes use their own centerline.
     """
     rows, paths = [], {}
     for row in participant.events.itertuples(index=False):
@@ -117,7 +120,7 @@ def participant_trials(participant: Participant, *, centerlines: dict | None = N
         rows.append({"participant": participant.id, "run": int(row.run),
                      "modality": row.modality, "delay": float(row.delay),
                      "truncated": log.truncated, **m})
-        if m["complete"]:
+        if keep_paths and m["complete"]:
             paths.setdefault(key, []).append(traversal_positions(log))
     cols = ["participant", "run", "modality", "delay", "truncated"]
     return pd.DataFrame(rows, columns=None if rows else cols), paths
@@ -125,22 +128,21 @@ def participant_trials(participant: Participant, *, centerlines: dict | None = N
 
 def analyse_participant(participant: Participant, roi_map: dict, config: AnalysisConfig
                         ) -> ParticipantResult:
-    """The fNIRS pipeline and the behaviour of one participant."""
+    """The fNIRS pipeline of one participant: SNIRF → preprocess → GLM → ROI betas."""
     from .glm import fit_glm, preprocess_config_for
     from .io.raw import read_raw
     from .preprocess import preprocess
     from .roi import roi_betas
 
-    trials, _ = participant_trials(participant)  # first: cheap, and fails fast on bad logs
     raw = read_raw(participant.snirf)
     pre = preprocess(raw, preprocess_config_for(config.glm, config.preprocess))
     events = participant.events[["onset", "duration"]].assign(
         trial_type=[f"{m}/{d:g}" for m, d in zip(participant.events.modality,
                                                    participant.events.delay)])
     glm_df = fit_glm(pre.haemo, events, config.glm).to_dataframe()
-    roi_df = roi_betas(glm_df, pre.qc, roi_map, config=config.roi)
+    roi_df = roi_betas(glm_df, pre.qc, roi_map, weighting=config.roi.weighting)
     return ParticipantResult(id=participant.id, qc=pre.qc, glm=glm_df, roi=roi_df,
-                             trials=trials, summary=pre.summary)
+                             summary=pre.summary)
 
 
 def assemble_measures(trials: pd.DataFrame, roi: pd.DataFrame) -> pd.DataFrame:
@@ -190,38 +192,50 @@ def assemble_measures(trials: pd.DataFrame, roi: pd.DataFrame) -> pd.DataFrame:
     return df.reset_index(drop=True)
 
 
-def _run_participants(study: Study, config: AnalysisConfig, workers: int, progress: bool
-                      ) -> list[ParticipantResult]:
-    ps = study.participants
-    bar = tqdm(total=len(ps), desc="participants", unit="participant", disable=not progress)
-    results: dict[str, ParticipantResult] = {}
+def _map(fn, items: Sequence, *, workers: int, desc: str, progress: bool) -> list:
+    """``[fn(x) for x in items]``, over ``workers`` processes, results in input order."""
+    bar = tqdm(total=len(items), desc=desc, unit="participant", disable=not progress)
     try:
-        if workers <= 1:
-            for p in ps:
-                results[p.id] = analyse_participant(p, study.roi_map, config)
+        if workers <= 1 or len(items) <= 1:
+            out = []
+            for x in items:
+                out.append(fn(x))
                 bar.update()
-        else:
-            with cf.ProcessPoolExecutor(max_workers=min(workers, len(ps))) as pool:
-                futures = {pool.submit(analyse_participant, p, study.roi_map, config): p.id
-                           for p in ps}
-                for fut in cf.as_completed(futures):
-                    results[futures[fut]] = fut.result()
-                    bar.update()
+            return out
+        results: dict[int, object] = {}
+        with cf.ProcessPoolExecutor(max_workers=min(workers, len(items))) as pool:
+            futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
+            for fut in cf.as_completed(futures):
+                results[futures[fut]] = fut.result()
+                bar.update()
+        return [results[i] for i in range(len(items))]
     finally:
         bar.close()
-    return [results[p.id] for p in ps]  # participant order, whatever finished first
 
 
-def _consensus_trials(study: Study, cfg: BehaviourConfig) -> pd.DataFrame:
-    """Re-measure RMSE from the consensus centerline of each route."""
-    paths: dict[bytes, list[np.ndarray]] = {}
-    for p in study.participants:
-        for key, ps in participant_trials(p)[1].items():
-            paths.setdefault(key, []).extend(ps)
-    centerlines = {k: consensus_centerline(v, n_points=cfg.consensus_points)
-                   for k, v in paths.items()}
-    return pd.concat([participant_trials(p, centerlines=centerlines)[0]
-                      for p in study.participants], ignore_index=True)
+def study_trials(study: Study, *, config: BehaviourConfig | None = None, workers: int = 1,
+                 progress: bool = False) -> pd.DataFrame:
+    """Behaviour of every trial log of a study (one row per trial, participant order).
+
+    With ``config.rmse_reference == "consensus"``, RMSE is taken from the
+    consensus centerline of each route (the median of the complete trials'
+    resampled paths, :func:`nirsflow.behaviour.consensus_centerline`).
+    """
+    cfg = BehaviourConfig() if config is None else config
+    consensus = cfg.rmse_reference == "consensus"
+    ps = list(study.participants)
+    done = _map(partial(participant_trials, keep_paths=consensus), ps, workers=workers,
+                desc="behaviour", progress=progress)
+    if consensus:
+        paths: dict[bytes, list[np.ndarray]] = {}
+        for _, by_route in done:
+            for key, pp in by_route.items():
+                paths.setdefault(key, []).extend(pp)
+        centerlines = {k: consensus_centerline(v, n_points=cfg.consensus_points)
+                       for k, v in paths.items()}
+        done = _map(partial(participant_trials, centerlines=centerlines), ps, workers=workers,
+                    desc="behaviour (consensus RMSE)", progress=progress)
+    return pd.concat([d[0] for d in done], ignore_index=True)
 
 
 def _write_participant(r: ParticipantResult, folder: Path) -> None:
@@ -277,11 +291,10 @@ def analyse_study(study: Study | str | os.PathLike, out: str | os.PathLike, *,
     beh_cfg = _behaviour_config(config)
     out = Path(out)
 
-    results = _run_participants(study, config, workers, progress)
-    if beh_cfg.rmse_reference == "consensus":
-        trials = _consensus_trials(study, beh_cfg)
-    else:
-        trials = pd.concat([r.trials for r in results], ignore_index=True)
+    # behaviour first: cheap, and a bad log fails the run before the long fNIRS work
+    trials = study_trials(study, config=beh_cfg, workers=workers, progress=progress)
+    results = _map(partial(analyse_participant, roi_map=study.roi_map, config=config),
+                   list(study.participants), workers=workers, desc="fNIRS", progress=progress)
     roi = pd.concat([r.roi.assign(participant=r.id) for r in results], ignore_index=True)
     measures = assemble_measures(trials, roi)
     if measures.empty:

@@ -47,17 +47,14 @@ edges: the top face's left edge is as close to a wall on the left as the
 left face is, and the right face is only "gap + 0.575 m" from it. Read
 literally (``clearance_mode="set"``) a wall on the left therefore buzzes
 the front-left, left, rear-left, top and bottom actuators alike. By default
-(``"outward"``) each sample point carries its face's outward normal n and
-counts only if the direction to its nearest solid (from
-:meth:`sim.world.Facility.nearest`) lies within 60° of n, so a wall on the
-left buzzes the left actuator only, a pipe overhead-left buzzes
-left and top, and contact (a point inside a solid) counts for every
-sector. A point whose nearest solid is beside its face is skipped, and so
-is any farther solid in front of it; the sector then reads the nearest
-solid in front of its other points (or ``range_m``).
+(``"outward"``) each sample point carries its face's outward normal n, and
+only solids whose closest point lies within 60° of n count for it
+(:meth:`sim.world.Facility.distance_facing`): a wall on the left buzzes the
+left actuator only, a pipe overhead-left buzzes left and top, contact (a
+point inside a solid) counts for every sector.
 
-Clearances come from
-:meth:`sim.world.Facility.distance` at points sampled on each sector's part
+Clearances come from :meth:`sim.world.Facility.distance_facing` (or
+:meth:`~sim.world.Facility.distance` in set mode) at points sampled on each sector's part
 of the hull surface (grid with ``sample_spacing``, edges and corners
 included; the outer surface is where a sector is nearest to anything
 outside the hull). Against flat walls the sampled minimum is exact; against
@@ -111,13 +108,13 @@ class HapticConfig(StrictModel):
     clearance_mode : {"outward", "set"}, default="outward"
         ``"set"``: the paper's set distance dᵢ = min ‖p − q‖ over the sector
         and the facility. ``"outward"``: the same minimum, but a sample point
-        counts only when its nearest solid lies within
-        ``cone_half_angle_deg`` of its face's outward normal (see Notes).
+        counts only for solids whose closest point lies within
+        ``cone_half_angle_deg`` of its face's outward normal.
     cone_half_angle_deg : float, default=60.0
         Half angle of that cone, degrees.
-    range_m : float, default=5.0
-        Clearances are reported up to this range, m (a sector that sees
-        nothing nearer reads ``range_m``).
+    range_m : float, default=1.0
+        Clearances are exact up to this range and read ``range_m`` beyond
+        it (nothing in the sector nearer), m.
     """
 
     n_sectors: Literal[6, 8] = 8
@@ -130,7 +127,7 @@ class HapticConfig(StrictModel):
     sample_spacing: float = Field(0.15, gt=0)
     clearance_mode: Literal["outward", "set"] = "outward"
     cone_half_angle_deg: float = Field(60.0, gt=0, le=90)
-    range_m: float = Field(5.0, gt=0)
+    range_m: float = Field(1.0, gt=0)
 
     @model_validator(mode="after")
     def _check_radii(self) -> HapticConfig:
@@ -164,8 +161,9 @@ def haptic_intensity(clearance, config: HapticConfig) -> np.ndarray:
 
 
 def _face_grid(u_half: float, v_half: float, spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    nu = max(2, math.ceil(2 * u_half / spacing) + 1)
-    nv = max(2, math.ceil(2 * v_half / spacing) + 1)
+    # an odd count per side keeps the centre lines (where N = 8 splits a face) on the grid
+    nu = 2 * math.ceil(u_half / spacing) + 1
+    nv = 2 * math.ceil(v_half / spacing) + 1
     uu, vv = np.meshgrid(np.linspace(-u_half, u_half, nu), np.linspace(-v_half, v_half, nv),
                          indexing="ij")
     return uu.ravel(), vv.ravel()
@@ -246,7 +244,7 @@ class HapticDisplay:
     Parameters
     ----------
     facility : sim.world.Facility
-        Needs ``nearest`` (outward mode) or ``distance`` (set mode); its
+        Needs ``distance_facing`` (outward mode) or ``distance`` (set mode); its
         ``config.envelope`` gives the hull box unless ``half_extents`` does.
     config : HapticConfig, optional
     half_extents : array-like of shape (3,), optional
@@ -284,15 +282,13 @@ class HapticDisplay:
         """dᵢ for a pose: position (3,) m, body-to-world rotation (3, 3); shape (N,), m."""
         rot = np.asarray(rotation, float)
         world = np.asarray(position, float) + self._points @ rot.T
+        reach = self.config.range_m
         if self.config.clearance_mode == "set":
-            d = self.facility.distance(world)
+            d = np.minimum(self.facility.distance(world), reach)
         else:
-            d, closest = self.facility.nearest(world)
-            to = closest - world
-            facing = np.einsum("mi,mi->m", to, self._normals @ rot.T)
-            seen = (facing >= self._cos * np.linalg.norm(to, axis=1)) | (d <= 0.0)
-            d = np.where(seen, d, np.inf)
-        return np.minimum(np.minimum.reduceat(d, self._starts), self.config.range_m)
+            d = self.facility.distance_facing(world, self._normals @ rot.T,
+                                              cos_half_angle=self._cos, reach=reach)
+        return np.minimum.reduceat(d, self._starts)
 
     def query(self, vehicle_state) -> tuple[np.ndarray, np.ndarray]:
         """Clearance and intensity of every actuator for a vehicle state.

@@ -24,9 +24,11 @@ from scipy.stats import gamma
 
 from cli.analyse_study import main as cli_main
 from nirsflow.config import AnalysisConfig
+from nirsflow.config.behaviour import BehaviourConfig
+from nirsflow.io.study_folder import discover_study
 from nirsflow.io.trial_log import TrialLogWriter
 from nirsflow.mbll import concentration_to_od
-from nirsflow.study import analyse_study, assemble_measures
+from nirsflow.study import analyse_participant, analyse_study, assemble_measures, study_trials
 
 SFREQ = 10.0
 MODS = ("egocentric", "haptic", "exocentric")
@@ -163,6 +165,7 @@ def test_outputs_exist(results):
     assert list((a / "figures").glob("*.png"))
     html = (a / "report.html").read_text()
     assert all(f"sub-0{i}" in html for i in range(1, N_SUB + 1))
+    assert "<li>S4_D3: " in html  # the excluded pair, with its reason
     assert not list(a.parent.glob(".A.*"))  # no temporary folder left behind
 
 
@@ -182,7 +185,7 @@ def test_behaviour_measures_match_the_injected_truth(results):
     for row in beh.itertuples():
         sub = int(row.participant.split("-")[1])
         assert_allclose(row.value, truth(sub, row.modality, row.delay)[row.measure],
-                        rtol=1e-9, err_msg=str(row))
+                        rtol=1e-9, atol=1e-12, err_msg=str(row))
 
 
 def test_hbo_betas_follow_the_injected_amplitudes(results):
@@ -206,6 +209,17 @@ def test_tests_cover_every_measure(results):
     tests = pd.read_csv(results[0] / "tables" / "tests.csv", keep_default_na=False)
     assert {"completion_time_s", "average_speed_m_s", "collision_rate_pct", "rmse_m",
             "hbo_beta", "hbr_beta"} <= set(tests.measure)
+
+
+def test_rmse_from_the_consensus_centerline(study):
+    """All paths run along x at the offsets of their conditions; the median offset of the
+    12 conditions (each once per participant) is (0.10 + 0.14) / 2 = 0.12 m."""
+    trials = study_trials(discover_study(study),
+                          config=BehaviourConfig(rmse_reference="consensus"), workers=2)
+    assert len(trials) == N_SUB * len(CONDS)
+    offsets = [OFF[m] + 0.2 * d for m, d in zip(trials.modality, trials.delay)]
+    assert_allclose(np.median(offsets), 0.12)
+    assert_allclose(trials.rmse_m, np.abs(np.subtract(offsets, 0.12)), atol=1e-9)
 
 
 def _copy(study, tmp_path):
@@ -259,3 +273,28 @@ def test_assemble_measures_averages_repeats_and_skips_incomplete():
                                  "hbo_beta": 2e-7, "hbr_beta": -1e-7})
     assert list(m.measure) == ["completion_time_s", "average_speed_m_s", "collision_rate_pct",
                                "rmse_m", "hbo_beta", "hbr_beta"]
+
+
+def test_real_recording_goes_through_the_participant_pipeline(real_fnirs, tmp_path):
+    """A real device's SNIRF (linked, not copied) in a study folder: screening, GLM and ROI
+    averaging run unchanged; the GLM fits exactly the kept long pairs of the QC table."""
+    nirs = tmp_path / "S" / "sub-01" / "nirs"
+    nirs.mkdir(parents=True)
+    (nirs / "sub-01_task-x_nirs.snirf").symlink_to(
+        real_fnirs / "snirf" / "snirfsamples_neuro_run01.snirf")
+    raw = mne.io.read_raw_snirf(nirs / "sub-01_task-x_nirs.snirf", verbose="error")
+    kind = {"1": "egocentric/0", "2": "haptic/0.5"}
+    rows = ["onset\tduration\ttrial_type"] + [
+        f"{o - raw.first_time}\t{d}\t{kind[k]}"
+        for o, d, k in zip(raw.annotations.onset, raw.annotations.duration,
+                           raw.annotations.description)]
+    (nirs / "sub-01_task-x_events.tsv").write_text("\n".join(rows) + "\n")
+    (tmp_path / "S" / "rois.toml").write_text(
+        '[rois]\nA = ["S1_D1", "S1_D2"]\nB = ["S2_D3", "S2_D4"]\n')
+    study = discover_study(tmp_path / "S")
+    r = analyse_participant(study.participants[0], roi_map=study.roi_map,
+                            config=AnalysisConfig())
+    kept_long = set(r.qc.channel[r.qc.kept & ~r.qc.is_short])
+    assert kept_long and {c.split()[0] for c in r.glm.ch_name} == kept_long
+    assert set(r.glm.condition) >= {"egocentric/0", "haptic/0.5"}
+    assert len(r.roi) == 2 * 2 * 2  # ROI × condition × chroma

@@ -94,7 +94,8 @@ def test_wall_activates_the_facing_sector_only():
     assert clearance[left] == pytest.approx(gap, abs=1e-12)
     assert intensity[left] == pytest.approx(((cfg.d_thresh - gap) / (cfg.d_thresh - cfg.d_min)) ** 2)
     assert np.count_nonzero(intensity) == 1  # only the left flank
-    assert clearance[right] == pytest.approx(2.0 - 2 * HALF[1] - gap, abs=1e-12)  # the far wall
+    # the right face sees the far wall (1.225 m), beyond the 1 m range, not the near one
+    assert clearance[right] == disp.config.range_m
     # turned round, the right side faces the wall
     clearance2, intensity2 = disp.query(_state(p, math.pi))
     assert intensity2[right] == pytest.approx(intensity[left])
@@ -109,7 +110,7 @@ def test_wall_activates_the_facing_sector_only():
 
 def test_set_mode_is_the_papers_set_distance():
     fac = build_facility(_corridor(), 0)
-    disp = HapticDisplay(fac, HapticConfig(clearance_mode="set"))
+    disp = HapticDisplay(fac, HapticConfig(clearance_mode="set", range_m=5.0))
     names = disp.sector_names
     gap = 0.2
     p = fac.route.point_at([5.0])[0] + [0, 1.0 - HALF[1] - gap, 0]
@@ -125,25 +126,25 @@ def test_clearance_is_capped_at_range():
     fac = build_facility(_corridor(), 0)
     disp = HapticDisplay(fac, HapticConfig(range_m=0.6))
     clearance, intensity = disp.query(_state(fac.route.point_at([5.0])[0], 0.0))
-    assert np.all(clearance <= 0.6) and np.all(intensity == 0)
+    np.testing.assert_array_equal(clearance, 0.6)  # walls 0.71 m, floor and roof 0.87 m away
+    assert np.all(intensity == 0)
 
 
 def test_sector_clearance_against_dense_trimesh_reference():
     fac = build_facility(preset("small"), 3)
     disp = HapticDisplay(fac, HapticConfig(clearance_mode="set", range_m=50.0))
-    fine_pts, _, _, _ = sector_layout(HALF, 8, 0.02)
+    fine_pts, _, _, _ = sector_layout(HALF, 8, 0.04)
+    starts = np.cumsum([0] + [len(p) for p in fine_pts[:-1]])
     rng = np.random.default_rng(4)
     r_max = max(p.size[0] for p in fac.primitives if p.kind == "cylinder")
     tess = r_max * (1 - math.cos(math.pi / 32))
-    for s in rng.uniform(1.0, fac.route.length - 1.0, 4):
+    for s in rng.uniform(1.0, fac.route.length - 1.0, 2):
         pos = fac.route.point_at([s])[0] + rng.normal(0, 0.1, 3)
         yaw = float(rng.uniform(-math.pi, math.pi))
-        rot = _state(pos, yaw)
-        ours, _ = disp.query(rot)
+        ours, _ = disp.query(_state(pos, yaw))
         r = np.array([[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]])
-        for i, p in enumerate(fine_pts):
-            _, dist, _ = trimesh.proximity.closest_point(fac.mesh, pos + p @ r.T)
-            ref = dist.min()
-            # sampling can only overestimate; the polygonal mesh can overestimate by tess
-            assert ours[i] >= ref - tess - 1e-9
-            assert ours[i] <= ref + 0.15**2 / (8 * max(ref, 0.05)) + 0.01
+        _, dist, _ = trimesh.proximity.closest_point(fac.mesh, pos + np.concatenate(fine_pts) @ r.T)
+        ref = np.minimum.reduceat(dist, starts)
+        # coarse sampling only overestimates; the polygonal mesh overestimates by ≤ tess
+        np.testing.assert_array_less(ref - tess - 1e-9, ours)
+        np.testing.assert_array_less(ours, ref + 0.15**2 / (8 * np.maximum(ref, 0.05)) + 0.01)

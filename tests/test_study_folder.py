@@ -7,7 +7,7 @@ import logging
 import pytest
 
 from nirsflow.errors import UserError
-from nirsflow.io.study_folder import discover_study, parse_condition, read_roi_map
+from nirsflow.io.study_folder import discover_study, parse_condition
 
 ROIS = '[rois]\nAPFC = ["S1_D1", "S2_D1"]\nLDLPFC = ["S3_D2"]\n'
 EVENTS = (
@@ -45,7 +45,7 @@ def test_discovers_the_layout(tmp_path):
     assert list(ev.delay) == [0.5, 0.0]
     assert list(ev.run) == [1, 2]
     assert list(ev.onset) == [40.0, 200.0] and list(ev.duration) == [90.0, 120.0]
-    assert study.roi_map == {"APFC": ("S1_D1", "S2_D1"), "LDLPFC": ("S3_D2",)}
+    assert study.roi_map == {"APFC": ["S1_D1", "S2_D1"], "LDLPFC": ["S3_D2"]}
 
 
 def test_no_participants_is_user_error(tmp_path):
@@ -77,13 +77,10 @@ def test_roi_map(tmp_path):
         discover_study(root)
     other = tmp_path / "mine.toml"
     other.write_text('[rois]\nRDLPFC = ["S4_D4"]\n')
-    assert discover_study(root, roi_map=other).roi_map == {"RDLPFC": ("S4_D4",)}
+    assert discover_study(root, roi_map=other).roi_map == {"RDLPFC": ["S4_D4"]}
     other.write_text('[rois]\nRDLPFC = ["left side"]\n')
-    with pytest.raises(UserError, match="source-detector pairs"):
-        read_roi_map(other)
-    other.write_text("APFC = 1\n")
-    with pytest.raises(UserError, match=r"no \[rois\] table"):
-        read_roi_map(other)
+    with pytest.raises(UserError, match="not a source-detector pair"):
+        discover_study(root, roi_map=other)
 
 
 def test_two_recordings_is_user_error(tmp_path):

@@ -216,3 +216,27 @@ def test_overlapping_layout_is_a_user_error():
     spiral = FacilityConfig(sections=[{"length": 6.0, "turn": "left"}] * 4 + [{"length": 8.0}])
     with pytest.raises(UserError, match="overlap"):
         build_facility(spiral, 0)
+
+
+def test_nearest_points_lie_on_the_surface(small):
+    rng = np.random.default_rng(5)
+    pts = _water_points(small, 100, rng)
+    d, q = small.nearest(pts)
+    water = d > 0
+    np.testing.assert_allclose(np.linalg.norm(q - pts, axis=1)[water], d[water], atol=1e-12)
+    np.testing.assert_allclose(small.distance(q[water]), 0.0, atol=1e-9)
+
+
+def test_distance_facing_sees_only_what_is_in_front():
+    # a bare corridor along +x: walls at y = ±1, floor z = 0, roof z = 2
+    fac = build_facility(FacilityConfig(sections=[{"length": 10.0}]), 0)
+    p = fac.route.point_at([5.0])[0] + [0.0, 0.6, 0.0]  # 0.4 m from the left wall
+    pts = np.repeat(p[None], 4, axis=0)
+    normals = np.array([[0, 1.0, 0], [0, -1.0, 0], [0, 0, 1.0], [1.0, 0, 0]])
+    cos60 = 0.5
+    d = fac.distance_facing(pts, normals, cos_half_angle=cos60, reach=3.0)
+    np.testing.assert_allclose(d, [0.4, 1.6, 1.0, 3.0], atol=1e-12)
+    # a cone wide enough to take in the left wall from the up-facing point
+    d90 = fac.distance_facing(pts[2:3], normals[2:3], cos_half_angle=0.0, reach=3.0)
+    assert d90[0] == pytest.approx(0.4)
+    assert fac.distance(pts[:1])[0] == pytest.approx(0.4)

@@ -9,8 +9,9 @@ global BIC minimum, BIC(p) = N log(RSS_p / N) + (p + 1) log N, N = 2(n − P).
 
 All orders come from one Cholesky factor per channel: with A = [1, e(t−1) ..
 e(t−P), e(t)] and AᵀA = LLᵀ, RSS_p = Σ_{i ≥ p+1} L[P+1, i]². The Gram AᵀA
-itself is built from windowed sums of the lag products e(s)·e(s+d), in
-O(n·P) per channel, never forming the 2(n − P) × (P + 2) lag matrix.
+itself is built from windowed sums of the lag products e(s)·e(s+d) (a full
+dot product minus at most P head and P tail terms), in O(n·P) per channel,
+never forming the 2(n − P) × (P + 2) lag matrix.
 
 Whitening: f = [1, −a₁ … −a_p] applied causally to y and to every column of
 X, with the samples before the first taken equal to the first (the toolbox's
@@ -37,16 +38,20 @@ def _lag_gram(e: np.ndarray, pmax: int) -> np.ndarray:
     rows = n - P
     glag = np.empty((m, P + 1, P + 1))  # lag i x lag j sums, forward + backward
     for d in range(P + 1):
-        prod = e[:, : n - d] * e[:, d:]
-        c = np.zeros((m, n - d + 1))
-        np.cumsum(prod, axis=1, out=c[:, 1:])
+        # window sums of prod_d[s] = e[s]·e[s+d], s = 0..L-1: the total minus a head
+        # and a tail of at most P terms each (no length-n cumulative sum per lag)
+        L = n - d
+        total = np.einsum("mn,mn->m", e[:, :L], e[:, d:])
+        head = np.zeros((m, P + 1))  # head[:, q] = sum_{s<q}
+        np.cumsum(e[:, :P] * e[:, d : d + P], axis=1, out=head[:, 1:])
+        tail = np.zeros((m, P + 1))  # tail[:, q] = sum of the last q terms
+        np.cumsum((e[:, L - P : L] * e[:, n - P :])[:, ::-1], axis=1, out=tail[:, 1:])
         i = np.arange(P + 1 - d)
         j = i + d
-        a_f, b_f = P - j, n - 1 - j  # forward rows: s = t - j, t = P..n-1
-        a_b, b_b = i, n - 1 - P + i  # backward rows: s = u + i, u = 0..n-1-P
-        s = (c[:, b_f + 1] - c[:, a_f]) + (c[:, b_b + 1] - c[:, a_b])
-        glag[:, i, j] = s
-        glag[:, j, i] = s
+        fwd = total[:, None] - head[:, P - j] - tail[:, i]  # rows t = P..n-1: s = t - j
+        bwd = total[:, None] - head[:, i] - tail[:, P - j]  # rows u = 0..n-1-P: s = u + i
+        glag[:, i, j] = fwd + bwd
+        glag[:, j, i] = fwd + bwd
     c1 = np.zeros((m, n + 1))
     np.cumsum(e, axis=1, out=c1[:, 1:])
     lags = np.arange(P + 1)

@@ -24,7 +24,7 @@ Per channel, vectorised across the channels of one design:
       (95 % efficiency at the normal); r_adj = r / √(1 − h) with h the
       leverages of X_f (DuMouchel & O'Brien), s = MAD/0.6745 of r_adj
       (the median of |r_adj| leaving out the k − 1 smallest, as MATLAB's
-      ``robustfit``); inner loop until every |Δβ| ≤ 10⁻⁶·|β| or 50 passes.
+      ``robustfit``); inner loop until every |Δβ| ≤ 10⁻⁴·|β| or 50 passes.
 3. Scale: Street, Carroll & Ruppert's (1988) robust σ (MATLAB's
    ``statrobustsigma``), floored as ``robustfit`` does by the OLS/robust blend;
    cov(β) = s² (X_fᵀ W X_f)⁻¹.
@@ -38,19 +38,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._ar import batched_wls, fit_ar_coefficients, whiten_data, whiten_design, whitening_filters
+from ._ar import fit_ar_coefficients, whiten_data, whiten_design, whitening_filters
 from ._ols import SolverResult, fit_ols
 
-_INNER_TOL = 1e-6
+_INNER_TOL = 1e-4
 _INNER_MAX = 50
 _LEVERAGE_MAX = 0.9999
 _MAD_NORMAL = 0.6745
-_CHUNK_BYTES = 64e6
+_CHUNK_BYTES = 32e6
 
 
 def tukey_bisquare(u: np.ndarray) -> np.ndarray:
     """Tukey's bisquare weight w(u) = (1 − u²)² for |u| < 1, else 0."""
-    return np.where(np.abs(u) < 1.0, (1.0 - u**2) ** 2, 0.0)
+    u2 = np.square(u)
+    w = np.square(1.0 - u2)
+    w[u2 >= 1.0] = 0.0
+    return w
 
 
 def mad_sigma(r: np.ndarray, k: int) -> np.ndarray:
@@ -96,18 +99,34 @@ def _robust_sigma(radj: np.ndarray, s: np.ndarray, h: np.ndarray, c: float, k: i
     n = radj.shape[1]
     st = (s * c)[:, None]
     u = radj / st
-    inside = np.abs(u) < 1.0
-    phi = np.where(inside, u * (1.0 - u**2) ** 2, 0.0)
-    dphi = np.where(inside, (1.0 - u**2) * (1.0 - 5.0 * u**2), 0.0)
+    u2 = np.square(u)
+    outside = u2 >= 1.0
+    phi = u * np.square(1.0 - u2)
+    dphi = (1.0 - u2) * (1.0 - 5.0 * u2)
+    phi[outside] = 0.0
+    dphi[outside] = 0.0
     m1 = dphi.mean(axis=1)
     m2 = np.sum((1.0 - h) * phi**2, axis=1) / (n - k)
     kk = 1.0 + (k / n) * (1.0 - m1) / m1
     return kk * np.sqrt(m2) * st[:, 0] / m1
 
 
+def _wls(
+    Xw: np.ndarray, yw: np.ndarray, w: np.ndarray | None, work: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted LS per channel with a scratch buffer ``work`` of Xw's shape."""
+    if w is None:
+        work[...] = Xw
+    else:
+        np.multiply(Xw, w[..., None], out=work)
+    xt = work.transpose(0, 2, 1)
+    gram_inv = np.linalg.inv(xt @ Xw)
+    return (gram_inv @ (xt @ yw[..., None]))[..., 0], gram_inv
+
+
 def robust_fit(
     Xw: np.ndarray, yw: np.ndarray, *, c: float = 4.685
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Tukey-bisquare IRLS per channel (MATLAB ``robustfit`` semantics).
 
     Parameters
@@ -126,10 +145,14 @@ def robust_fit(
         s² (XᵀWX)⁻¹.
     w : ndarray of shape (m, n)
         Final robust weights.
+    dof : ndarray of shape (m,)
+        Satterthwaite degrees of freedom (:func:`satterthwaite_dof`).
     """
     m, n, k = Xw.shape
-    beta, gram_inv = batched_wls(Xw, yw)
-    h = np.minimum(_LEVERAGE_MAX, ((Xw @ gram_inv) * Xw).sum(axis=-1))
+    work = np.empty_like(Xw)  # one scratch buffer: fresh (m, n, k) allocations are slow
+    beta, gram_inv = _wls(Xw, yw, None, work)
+    np.matmul(Xw, gram_inv, out=work)
+    h = np.minimum(_LEVERAGE_MAX, np.multiply(work, Xw, out=work).sum(axis=-1))
     adj = 1.0 / np.sqrt(1.0 - h)
     r = yw - (Xw @ beta[..., None])[..., 0]
     ols_s = np.sqrt(np.einsum("mn,mn->m", r, r) / (n - k))
@@ -137,9 +160,11 @@ def robust_fit(
     tiny_s = np.where(tiny_s > 0, tiny_s, 1.0)
     w = np.ones((m, n))
     for _ in range(_INNER_MAX):
-        s = np.maximum(mad_sigma(r * adj, k), tiny_s)
-        w = tukey_bisquare(r * adj / (c * s[:, None]))
-        new, gram_inv = batched_wls(Xw, yw, w)
+        radj = r * adj
+        s = np.maximum(mad_sigma(radj, k), tiny_s)
+        radj /= (c * s)[:, None]
+        w = tukey_bisquare(radj)
+        new, gram_inv = _wls(Xw, yw, w, work)
         done = np.abs(new - beta) <= _INNER_TOL * np.maximum(np.abs(new), np.abs(beta))
         beta = new
         r = yw - (Xw @ beta[..., None])[..., 0]
@@ -149,10 +174,13 @@ def robust_fit(
     s_mad = np.maximum(mad_sigma(radj, k), tiny_s)
     robust_s = _robust_sigma(radj, s_mad, h, c, k)
     s = np.maximum(robust_s, np.sqrt((ols_s**2 * k**2 + robust_s**2 * n) / (k**2 + n)))
-    return beta, (s**2)[:, None, None] * gram_inv, w
+    dof = satterthwaite_dof(w, Xw, work=work)
+    return beta, (s**2)[:, None, None] * gram_inv, w, dof
 
 
-def satterthwaite_dof(w: np.ndarray, Xw: np.ndarray) -> np.ndarray:
+def satterthwaite_dof(
+    w: np.ndarray, Xw: np.ndarray, *, work: np.ndarray | None = None
+) -> np.ndarray:
     """Satterthwaite dof tr(H²)² / tr(H⁴), H = D − A(AᵀA)⁻¹Aᵀ, D = diag(w), A = D X_f.
 
     With Q an orthonormal basis of A (n × k), ρᵢ = ‖qᵢ‖² (leverages of A),
@@ -169,16 +197,22 @@ def satterthwaite_dof(w: np.ndarray, Xw: np.ndarray) -> np.ndarray:
         Robust weights.
     Xw : ndarray of shape (m, n, k)
         Whitened design.
+    work : ndarray of shape (m, n, k), optional
+        Scratch buffer (overwritten).
 
     Returns
     -------
     ndarray of shape (m,)
     """
-    k = Xw.shape[2]
-    A = Xw * w[..., None]
+    m, n, k = Xw.shape
+    A = np.multiply(Xw, w[..., None], out=work if work is not None else None)
     g_inv = np.linalg.pinv(A.transpose(0, 2, 1) @ A, hermitian=True)
-    rho = ((A @ g_inv) * A).sum(axis=-1)
-    C = (A * w[..., None]).transpose(0, 2, 1) @ A
+    C = (A.transpose(0, 2, 1) * w[:, None, :]) @ A
+    rho = np.empty((m, n))
+    row = np.empty((n, k))
+    for i in range(m):  # per channel, so that no second (m, n, k) array is needed
+        np.matmul(A[i], g_inv[i], out=row)
+        rho[i] = np.einsum("nk,nk->n", row, A[i])
     gc = g_inv @ C
     tr_m2 = np.einsum("mij,mji->m", gc, gc)
     w2 = w**2
@@ -244,8 +278,7 @@ def fit_ar_irls(
                 coefs, orders[sel] = fit_ar_coefficients(resid, pmax=pmax)
             f = whitening_filters(coefs)
             Xw, yw = whiten_design(X, f), whiten_data(y, f).T
-            new, cov[sel], w = robust_fit(Xw, yw, c=c)
-            dof[sel] = satterthwaite_dof(w, Xw)
+            new, cov[sel], _, dof[sel] = robust_fit(Xw, yw, c=c)
             change = np.linalg.norm(new - beta[sel], axis=1) / np.linalg.norm(beta[sel], axis=1)
             beta[sel] = new
             n_iter[sel] += 1

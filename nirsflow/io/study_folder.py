@@ -17,8 +17,8 @@ modality egocentric, haptic or exocentric; delay in seconds); rows typed
 integer) links a trial to ``beh/..._run-RR_beh.mcap``.
 
 The ROI map is ``STUDY/rois.toml`` unless the configuration names one
-(``[roi] map``); its format is a ``[rois]`` table of ROI name → source–detector
-pairs::
+(``[roi] map``), read by :func:`nirsflow.roi.load_roi_map`: a ``[rois]`` table
+of ROI name → source–detector pairs::
 
     [rois]
     APFC = ["S1_D1", "S2_D1"]
@@ -30,7 +30,6 @@ from __future__ import annotations
 import logging
 import os
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,7 +40,7 @@ from ..errors import UserError
 logger = logging.getLogger(__name__)
 
 __all__ = ["MODALITIES", "Participant", "Study", "discover_study", "parse_condition",
-           "read_roi_map", "read_study_events"]
+           "read_study_events"]
 
 MODALITIES = ("egocentric", "haptic", "exocentric")
 """The paper's assistance modalities (III), in the order tables use."""
@@ -50,7 +49,6 @@ NON_CONDITIONS = ("baseline", "rest")
 """``trial_type`` values that mark session phases, not conditions."""
 
 _RUN = re.compile(r"_run-(\d+)_beh\.mcap$")
-_PAIR = re.compile(r"^S\d+_D\d+$")
 
 
 def parse_condition(trial_type: str) -> tuple[str, float]:
@@ -105,32 +103,8 @@ class Study:
 
     root: Path
     participants: tuple[Participant, ...]
-    roi_map: dict[str, tuple[str, ...]]
+    roi_map: dict[str, list[str]]
     roi_map_path: Path
-
-
-def read_roi_map(path: str | os.PathLike) -> dict[str, tuple[str, ...]]:
-    """Read a ROI map TOML (``[rois]`` table: name → list of ``"S<i>_D<j>"``)."""
-    path = Path(path)
-    if not path.is_file():
-        raise UserError("ROI map not found", path=path,
-                        hint="write a rois.toml in the study folder or set [roi] map")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise UserError(f"ROI map is not valid TOML ({err})", path=path) from None
-    rois = data.get("rois")
-    if not isinstance(rois, dict) or not rois:
-        raise UserError("ROI map has no [rois] table", path=path,
-                        hint='e.g. [rois] APFC = ["S1_D1", "S2_D1"]')
-    out = {}
-    for name, pairs in rois.items():
-        if (not isinstance(pairs, list) or not pairs
-                or not all(isinstance(p, str) and _PAIR.match(p) for p in pairs)):
-            raise UserError(f"ROI {name!r} must list source-detector pairs like \"S1_D1\"",
-                            path=path)
-        out[str(name)] = tuple(pairs)
-    return out
 
 
 def read_study_events(path: str | os.PathLike) -> pd.DataFrame:
@@ -246,6 +220,11 @@ def discover_study(path: str | os.PathLike, *, roi_map: str | os.PathLike | None
         raise UserError("no participants (sub-* folders) in the study folder", path=root,
                         hint="see docs/analysis.md for the study-folder layout")
     participants = tuple(_participant(f) for f in folders)
+    from ..roi import load_roi_map
+
     roi_path = Path(roi_map) if roi_map is not None else root / "rois.toml"
-    return Study(root=root, participants=participants, roi_map=read_roi_map(roi_path),
+    if not roi_path.is_file():
+        raise UserError("ROI map not found", path=roi_path,
+                        hint="write rois.toml in the study folder or set [roi] map in the config")
+    return Study(root=root, participants=participants, roi_map=load_roi_map(roi_path),
                  roi_map_path=roi_path)

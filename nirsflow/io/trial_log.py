@@ -17,6 +17,7 @@ from __future__ import annotations
 import base64
 import json
 import logging
+import math
 import os
 import struct
 from collections.abc import Mapping, Sequence
@@ -73,9 +74,16 @@ def _vec(v, keys: str = "xyz") -> dict[str, float]:
 
 def _clearance(d) -> float | None:
     d = float(d)
-    if np.isnan(d) or d < 0:
+    if not d >= 0:  # also NaN
         raise ValueError(f"clearance must be >= 0 or inf, got {d}")
-    return None if np.isinf(d) else d
+    return None if d == math.inf else d
+
+
+def _clearances(ds) -> list[float | None]:
+    a = np.asarray(ds, dtype=float).reshape(-1)
+    if not (a >= 0).all():
+        raise ValueError(f"clearance must be >= 0 or inf, got {a}")
+    return [None if x == math.inf else x for x in a.tolist()]
 
 
 def _json_meta(d: Mapping[str, Any]) -> dict[str, str]:
@@ -233,8 +241,8 @@ class TrialLogWriter:
             raise ValueError("clearance and intensity need one entry per actuator each")
         self._emit("/haptics/intensity", t, {
             "timestamp": _stamp(t),
-            "clearance": [_clearance(d) for d in clearance],
-            "intensity": [float(x) for x in intensity],
+            "clearance": _clearances(clearance),
+            "intensity": np.asarray(intensity, dtype=float).reshape(-1).tolist(),
         })
 
     def viewpoint(self, t_ns: int, *, position, orientation, cost: Mapping[str, float],

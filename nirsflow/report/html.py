@@ -35,7 +35,7 @@ body{font-family:system-ui,sans-serif;margin:2em auto;max-width:70em;color:#222}
 h1,h2,h3{font-weight:600} table{border-collapse:collapse;margin:.5em 0 1.5em;font-size:90%}
 td,th{border:1px solid #ccc;padding:.2em .5em;text-align:right}
 th{background:#f3f3f3} img{max-width:100%;border:1px solid #eee}
-.excluded{background:#fde8e8} details{margin:.5em 0 1em} code{background:#f6f6f6}
+details{margin:.5em 0 1em} code{background:#f6f6f6}
 """
 
 
@@ -60,9 +60,14 @@ def _qc_section(result, trials: pd.DataFrame) -> str:
         steps = pd.DataFrame(s.get("steps", []))
         if len(steps):
             parts.append(_table(steps))
+        excluded = s.get("excluded") or {}
+        if excluded:
+            parts.append("<ul>" + "".join(f"<li>{_e(k)}: {_e(v)}</li>"
+                                          for k, v in excluded.items()) + "</ul>")
     qc = result.qc[[c for c in _QC_COLUMNS if c in result.qc.columns]]
-    parts.append(f"<details><summary>Source–detector pairs ({len(qc)})</summary>"
-                 f"{_table(qc)}</details>")
+    some_out = "kept" in qc and not qc["kept"].astype(bool).all()
+    parts.append(f"<details{' open' if some_out else ''}><summary>Source–detector pairs "
+                 f"({len(qc)})</summary>{_table(qc)}</details>")
     trials = trials[[c for c in _TRIAL_COLUMNS if c in trials.columns]]
     if len(trials):
         parts.append(f"<details open><summary>Trials ({len(trials)})</summary>"

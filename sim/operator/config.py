@@ -165,10 +165,10 @@ class OperatorConfig(StrictModel):
         Clearance ahead at which the operator wants to have stopped, m.
     avoid_gain : float
         Lateral speed commanded per metre the judged margin is short of
-        ``margin_m``, 1/s.
+        ``margin_m``, 1/s (at most the crossover frequency ωc).
     haptic_gain : float
-        Speed away from an actuator's side per unit of normalised intensity,
-        m/s.
+        Speed away from an actuator's side per unit of normalised intensity
+        at the highest crossover frequency, m/s (scaled by ωc/ωc,max).
     prediction : float
         Share of the loop delay the operator extrapolates the delayed state
         over (skill 1), 0–1.
@@ -206,5 +206,5 @@ class OperatorConfig(StrictModel):
     haptic_gain: float = Field(0.6, ge=0.0)
     prediction: float = Field(0.5, ge=0.0, le=1.0)
     move_and_wait_delay_s: float = Field(0.9, gt=0.0)
-    move_and_wait_margin_m: float = Field(0.35, ge=0.0)
+    move_and_wait_margin_m: float = Field(0.2, ge=0.0)
     settle_s: float = Field(0.3, ge=0.0)

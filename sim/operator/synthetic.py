@@ -322,8 +322,10 @@ class SyntheticOperator:
 
         # walls judged too close push the vehicle away
         short = np.maximum(self._margin - margins, 0.0)  # front, back, left, right, up, down
-        v_body[1] += self.cfg.avoid_gain * (short[3] - short[2])
-        v_body[2] += self.cfg.avoid_gain * (short[5] - short[4])
+        # gains of these proportional corrections obey the same crossover limit as steering
+        k_avoid = min(self.cfg.avoid_gain, wc)
+        v_body[1] += k_avoid * (short[3] - short[2])
+        v_body[2] += k_avoid * (short[5] - short[4])
         tight_m = float(np.min(margins[2:]))
         front_m = float(margins[0])
         if self.haptic is not None and felt is not None:
@@ -332,7 +334,8 @@ class SyntheticOperator:
                 felt, i_max=h.i_max, d_thresh=h.d_thresh, d_min=h.d_min, gamma=h.gamma
             )
             urgency = np.clip(felt / h.i_max, 0.0, 1.0)  # (N,)
-            push = -(urgency[:, None] * h.directions).sum(axis=0) * self.cfg.haptic_gain
+            gain = self.cfg.haptic_gain * wc / self.cfg.crossover_max_rad_s
+            push = -(urgency[:, None] * h.directions).sum(axis=0) * gain
             v_body[1:] += push[1:]
             front = h.directions[:, 0] > 0.5
             if front.any():

@@ -27,6 +27,7 @@ from .primitives import (
     closest_point,
     ray_hits,
     signed_distance,
+    signed_distance_facing,
 )
 from .route import Route
 
@@ -34,6 +35,7 @@ logger = logging.getLogger(__name__)
 
 _GROUP_CELL = 2.0  # m: queries spread wider than this are split into cells of this size
 _CACHE_PAD = 0.15  # m: margin of the cached broad-phase box (temporal coherence at 90 Hz)
+_CACHE_SIZE = 4  # broad-phase lists kept
 _COLOURS = {
     "wall": (120, 124, 128, 255), "floor": (90, 92, 96, 255), "roof": (90, 92, 96, 255),
     "floor_fill": (105, 108, 112, 255), "ceiling_fill": (105, 108, 112, 255),
@@ -65,7 +67,7 @@ class Facility:
         self.route_height = route_height
         self._arrays = PrimitiveArrays.from_primitives(primitives)
         self._all = np.arange(len(primitives))
-        self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._cache: list[tuple[np.ndarray, np.ndarray, np.ndarray, float]] = []
 
     @property
     def bounds(self) -> np.ndarray:
@@ -138,19 +140,62 @@ class Facility:
             dist[sel], which[sel] = self._nearest_cluster(sub, sub.min(0), sub.max(0))
         return dist, which
 
+    def _candidates(self, lo: np.ndarray, hi: np.ndarray, reach: float = 0.0) -> np.ndarray:
+        """Primitives that can be nearest to a point in [lo, hi], or within ``reach`` of one.
+
+        The list for a box grown by ``_CACHE_PAD`` serves every later query
+        inside it; a few recent lists are kept (haptics and perception query
+        different places in turn).
+        """
+        for entry in self._cache:
+            if entry[3] >= reach and np.all(lo >= entry[0]) and np.all(hi <= entry[1]):
+                return entry[2]
+        lo_c, hi_c = lo - _CACHE_PAD, hi + _CACHE_PAD
+        arr = self._arrays
+        mid = (lo_c + hi_c)[None] / 2
+        upper = signed_distance(mid, arr, self._all).min() + np.linalg.norm(hi_c - lo_c) / 2
+        cand = np.nonzero(aabb_distance(lo_c, hi_c, arr) <= max(upper, reach, 0.0) + 1e-9)[0]
+        self._cache = [(lo_c, hi_c, cand, reach)] + self._cache[: _CACHE_SIZE - 1]
+        return cand
+
     def _nearest_cluster(self, pts: np.ndarray, lo: np.ndarray, hi: np.ndarray):
-        cached = self._cache
-        if cached is None or np.any(lo < cached[0]) or np.any(hi > cached[1]):
-            # candidates for a box grown by _CACHE_PAD serve every query inside it
-            lo_c, hi_c = lo - _CACHE_PAD, hi + _CACHE_PAD
-            arr = self._arrays
-            mid = (lo_c + hi_c)[None] / 2
-            upper = signed_distance(mid, arr, self._all).min() + np.linalg.norm(hi_c - lo_c) / 2
-            cand = np.nonzero(aabb_distance(lo_c, hi_c, arr) <= max(upper, 0.0) + 1e-9)[0]
-            cached = self._cache = (lo_c, hi_c, cand)
-        sdf = signed_distance(pts, self._arrays, cached[2])
+        cand = self._candidates(lo, hi)
+        sdf = signed_distance(pts, self._arrays, cand)
         k = sdf.argmin(axis=1)
-        return sdf[np.arange(len(pts)), k], cached[2][k]
+        return sdf[np.arange(len(pts)), k], cand[k]
+
+    def distance_facing(self, points, normals, *, cos_half_angle: float, reach: float) -> np.ndarray:
+        """Distance to the nearest solid in front of each point, up to ``reach``.
+
+        A solid counts for point p with unit normal n when the direction from
+        p to the solid's closest point lies within the cone cos⁻¹(cos_half_angle)
+        around n (or p is inside it). This is what a face of the hull "sees"
+        (:mod:`sim.haptics`); solids with a general rotation always count.
+
+        Parameters
+        ----------
+        points, normals : array-like of shape (m, 3)
+            World frame; normals of unit length.
+        cos_half_angle : float
+            Cosine of the cone's half angle.
+        reach : float
+            m: exact below it, ``reach`` at or beyond it.
+
+        Returns
+        -------
+        ndarray of shape (m,)
+            m (negative inside a solid).
+        """
+        pts = np.asarray(points, float)
+        nrm = np.asarray(normals, float)
+        if pts.shape != nrm.shape or pts.ndim != 2 or pts.shape[1] != 3:
+            raise ValueError(f"points and normals must both be (m, 3), got {pts.shape}, {nrm.shape}")
+        lo, hi = pts.min(0), pts.max(0)
+        if np.any(hi - lo > _GROUP_CELL):
+            raise ValueError("distance_facing takes a cluster of points (a vehicle's hull)")
+        cand = self._candidates(lo, hi, reach)
+        d = signed_distance_facing(pts, nrm, float(cos_half_angle), self._arrays, cand)
+        return np.minimum(d.min(axis=1), reach)
 
     def raycast(self, origins, directions, max_dist: float = 20.0) -> np.ndarray:
         """Distance along rays to the first solid (``inf`` if none within ``max_dist``).

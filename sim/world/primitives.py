@@ -144,6 +144,63 @@ def signed_distance(points: np.ndarray, arr: PrimitiveArrays, idx: np.ndarray) -
     return out
 
 
+def signed_distance_facing(points: np.ndarray, normals: np.ndarray, cos_lim: float,
+                           arr: PrimitiveArrays, idx: np.ndarray) -> np.ndarray:
+    """As :func:`signed_distance`, but ``inf`` where the primitive is not in front of the point.
+
+    Primitive j is in front of point p (unit normal n) when the direction
+    from p to j's closest point makes an angle ≤ arccos(cos_lim) with n, or
+    when p is inside j. Rotated primitives (not axis-aligned) always count.
+
+    Parameters
+    ----------
+    points, normals : ndarray of shape (M, 3)
+    cos_lim : float
+    arr : PrimitiveArrays
+    idx : ndarray of shape (K,) int
+
+    Returns
+    -------
+    ndarray of shape (M, K)
+        m.
+    """
+    out = np.empty((len(points), len(idx)))
+    kind = arr.fast_kind[idx]
+    nx, ny, nz = (normals[:, i : i + 1] for i in range(3))
+    boxes = np.nonzero(kind == 0)[0]
+    if boxes.size:
+        sub = idx[boxes]
+        h = arr.size[sub]
+        comps = _components(points, arr, sub)
+        q = [np.abs(d) - h[None, :, i] for i, d in enumerate(comps)]
+        # o: vector from the box's closest point to p
+        o = [np.copysign(np.maximum(qi, 0.0), d) for qi, d in zip(q, comps, strict=True)]
+        outside = np.sqrt(o[0] ** 2 + o[1] ** 2 + o[2] ** 2)
+        sdf = outside + np.minimum(np.maximum(np.maximum(q[0], q[1]), q[2]), 0.0)
+        facing = -(nx * o[0] + ny * o[1] + nz * o[2]) >= cos_lim * outside
+        out[:, boxes] = np.where(facing | (sdf <= 0.0), sdf, np.inf)
+    cyls = np.nonzero(kind == 1)[0]
+    if cyls.size:
+        sub = idx[cyls]
+        dx, dy, dz = _components(points, arr, sub)
+        axis = arr.axis[sub][None]
+        along = np.where(axis == 0, dx, np.where(axis == 1, dy, dz))
+        n_along = np.where(axis == 0, nx, np.where(axis == 1, ny, nz))
+        radial = np.sqrt(np.maximum(dx * dx + dy * dy + dz * dz - along * along, 0.0))
+        qr = radial - arr.size[sub, 0]
+        qz = np.abs(along) - arr.size[sub, 2]
+        out_r, out_z = np.maximum(qr, 0.0), np.maximum(qz, 0.0)
+        outside = np.hypot(out_r, out_z)
+        sdf = outside + np.minimum(np.maximum(qr, qz), 0.0)
+        n_radial = (nx * dx + ny * dy + nz * dz - n_along * along) / np.maximum(radial, 1e-300)
+        facing = -(out_r * n_radial + out_z * np.sign(along) * n_along) >= cos_lim * outside
+        out[:, cyls] = np.where(facing | (sdf <= 0.0), sdf, np.inf)
+    rest = np.nonzero(kind == 2)[0]
+    if rest.size:
+        out[:, rest] = _rotated(points, arr, idx[rest])
+    return out
+
+
 def _components(points, arr, idx):
     c = arr.center[idx]
     return [points[:, i : i + 1] - c[None, :, i] for i in range(3)]  # 3 × [M, K]
@@ -231,21 +288,26 @@ def ray_hits(origins: np.ndarray, directions: np.ndarray, arr: PrimitiveArrays,
     ndarray of shape (M,)
         Hit distance, m; 0 for a ray that starts inside a solid.
     """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / directions  # [M, 3]
-        # broad phase: slab test against every AABB, [M, P]
-        t1 = (arr.aabb_min[None] - origins[:, None]) * inv[:, None]
-        t2 = (arr.aabb_max[None] - origins[:, None]) * inv[:, None]
-    t1 = np.nan_to_num(t1, nan=-np.inf)
-    t2 = np.nan_to_num(t2, nan=np.inf)
-    t_near = np.minimum(t1, t2).max(axis=-1)
-    t_far = np.maximum(t1, t2).min(axis=-1)
-    cand = (t_near <= t_far) & (t_far >= 0.0) & (t_near <= max_dist)
+    # broad phase: slab test against every AABB, one axis at a time on [M, P] arrays
+    t_near = np.zeros((len(origins), len(arr)))
+    t_far = np.full((len(origins), len(arr)), float(max_dist))
+    for i in range(3):
+        o = origins[:, i : i + 1]
+        dirn = directions[:, i : i + 1]
+        lo, hi = arr.aabb_min[None, :, i], arr.aabb_max[None, :, i]
+        parallel = dirn == 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(parallel, 0.0, 1.0 / np.where(parallel, 1.0, dirn))
+        t1, t2 = (lo - o) * inv, (hi - o) * inv
+        outside = parallel & ((o < lo) | (o > hi))  # parallel ray outside the slab: never enters
+        t_near = np.maximum(t_near, np.where(parallel, -np.inf, np.minimum(t1, t2)))
+        t_far = np.minimum(t_far, np.where(outside, -np.inf, np.where(parallel, np.inf, np.maximum(t1, t2))))
+    cand = t_near <= t_far
     result = np.full(len(origins), np.inf)
     ray_i, prim_j = np.nonzero(cand)
     if ray_i.size == 0:
         return result
-    t_hit = np.maximum(t_near[ray_i, prim_j], 0.0)
+    t_hit = t_near[ray_i, prim_j]  # ≥ 0: the slab interval was clipped to [0, max_dist]
     exact = ~arr.axis_aligned_box[prim_j]
     if exact.any():
         t_hit[exact] = _narrow_phase(origins[ray_i[exact]], directions[ray_i[exact]], arr,

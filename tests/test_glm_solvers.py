@@ -1,0 +1,165 @@
+"""GLM solver kernels against independent references: statsmodels OLS and RLM,
+explicit lag matrices, scipy's lfilter, the explicit n x n Satterthwaite formula."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import statsmodels.api as sm
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+from scipy.signal import lfilter
+
+from nirsflow.errors import UserError
+from nirsflow.glm import fit_ar, fit_ar_coefficients, fit_ar_irls, fit_ols, satterthwaite_dof
+from nirsflow.glm._ar import _lag_gram, whiten_data, whiten_design, whitening_filters
+from nirsflow.glm._arirls import mad_sigma, robust_fit, tukey_bisquare
+from nirsflow.glm._ols import check_design
+
+
+def _design(n=400):
+    t = np.linspace(-1, 1, n)
+    return np.column_stack([np.sin(7 * t) > 0, t, np.ones(n)]).astype(float)
+
+
+def test_ols_matches_statsmodels():
+    rng = np.random.default_rng(1)
+    X = _design()
+    Y = rng.standard_normal((400, 3)) + X @ np.array([[1.0, -2.0, 0.5]]).T
+    res = fit_ols(X, Y)
+    for c in range(3):
+        ref = sm.OLS(Y[:, c], X).fit()
+        assert_allclose(res.beta[c], ref.params, rtol=1e-10)
+        assert_allclose(np.sqrt(np.diag(res.cov[c])), ref.bse, rtol=1e-10)
+        assert res.dof[c] == ref.df_resid
+
+
+def test_rank_deficient_design_is_a_user_error():
+    X = np.column_stack([np.ones(50), np.arange(50.0), 2 * np.arange(50.0)])
+    with pytest.raises(UserError, match="rank deficient"):
+        check_design(X, ["a", "b", "c"])
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(30, 120), p=st.integers(1, 6), seed=st.integers(0, 2**31))
+def test_lag_gram_equals_explicit_forward_backward_lag_matrix(n, p, seed):
+    e = np.random.default_rng(seed).standard_normal((2, n))
+    g = _lag_gram(e, p)
+    for c in range(2):
+        def lagmat(y):
+            return np.array([np.r_[1.0, y[t - np.arange(1, p + 1)], y[t]] for t in range(p, n)])
+        A = np.vstack([lagmat(e[c]), lagmat(e[c][::-1])])
+        assert_allclose(g[c], A.T @ A, rtol=1e-9, atol=1e-9)
+
+
+def test_ar_fit_recovers_coefficients_and_bic_order():
+    rng = np.random.default_rng(2)
+    y = lfilter([1.0], [1.0, -1.2, 0.5], rng.standard_normal((20000, 3)), axis=0)
+    coefs, orders = fit_ar_coefficients(y, pmax=20)
+    assert (orders == 2).all()
+    assert_allclose(coefs[:, :2], np.tile([1.2, -0.5], (3, 1)), atol=0.02)
+
+
+def test_fixed_order_ar_equals_least_squares_on_stacked_lags():
+    rng = np.random.default_rng(3)
+    y = lfilter([1.0], [1.0, -0.7], rng.standard_normal(500)) * 1e-6  # MNE units (mol/L)
+    coefs, orders = fit_ar_coefficients(y[:, None], pmax=10, order=3)
+    A = np.vstack([
+        np.column_stack([np.ones(497), *(y[3 - lag : 500 - lag] for lag in (1, 2, 3))]),
+        np.column_stack([np.ones(497), *(y[::-1][3 - lag : 500 - lag] for lag in (1, 2, 3))]),
+    ])
+    ref = np.linalg.lstsq(A, np.r_[y[3:], y[::-1][3:]], rcond=None)[0]
+    assert orders[0] == 3
+    assert_allclose(coefs[0], ref[1:], rtol=1e-6)
+
+
+def test_whitening_equals_lfilter_with_the_toolbox_offset():
+    rng = np.random.default_rng(4)
+    X, Y = rng.standard_normal((80, 3)), rng.standard_normal((80, 2))
+    f = whitening_filters(np.array([[0.5, 0.2], [0.9, 0.0]]))
+    Xw, Yw = whiten_design(X, f), whiten_data(Y, f)
+    for c in range(2):
+        # NIRS toolbox myFilter: subtract the first sample, filter, add sum(f) * first sample
+        assert_allclose(Xw[c], lfilter(f[c], 1, X - X[0], axis=0) + f[c].sum() * X[0], atol=1e-12)
+        ref = lfilter(f[c], 1, Y[:, c] - Y[0, c]) + f[c].sum() * Y[0, c]
+        assert_allclose(Yw[:, c], ref, atol=1e-12)
+
+
+def test_bisquare_and_mad_sigma():
+    u = np.array([-1.5, -1.0, -0.5, 0.0, 0.5, 0.99])
+    assert_allclose(tukey_bisquare(u), [0, 0, 0.5625, 1, 0.5625, (1 - 0.99**2) ** 2])
+    r = np.random.default_rng(5).standard_normal((3, 21))
+    for k in (1, 2, 5):
+        ref = [np.median(np.sort(np.abs(x))[k - 1 :]) / 0.6745 for x in r]
+        assert_allclose(mad_sigma(r, k), ref)
+
+
+@settings(max_examples=20, deadline=None)
+@given(n=st.integers(20, 60), k=st.integers(1, 4), seed=st.integers(0, 2**31))
+def test_satterthwaite_dof_equals_the_n_by_n_formula(n, k, seed):
+    rng = np.random.default_rng(seed)
+    Xw = rng.standard_normal((2, n, k))
+    w = rng.uniform(0.0, 1.0, (2, n))
+    w[:, : n // 10] = 0.0
+    got = satterthwaite_dof(w, Xw)
+    for c in range(2):
+        A = w[c][:, None] * Xw[c]
+        H = np.diag(w[c]) - A @ np.linalg.pinv(A.T @ A) @ A.T  # the toolbox's n x n H
+        HtH = H.T @ H
+        assert_allclose(got[c], np.trace(HtH) ** 2 / np.sum(HtH**2), rtol=1e-8)
+
+
+def test_satterthwaite_dof_is_n_minus_k_without_weights():
+    Xw = np.random.default_rng(6).standard_normal((1, 100, 4))
+    assert_allclose(satterthwaite_dof(np.ones((1, 100)), Xw), [96.0])
+
+
+def test_robust_fit_matches_statsmodels_rlm_tukey():
+    rng = np.random.default_rng(7)
+    n = 600
+    X = np.column_stack([np.sin(np.arange(n) / 30.0), np.ones(n)])
+    y = X @ [2.0, 1.0] + rng.standard_normal(n)
+    y[rng.choice(n, 15, replace=False)] += 25.0  # outliers
+    beta, cov, w, dof = robust_fit(X[None], y[None], c=4.685)
+    ref = sm.RLM(y, X, M=sm.robust.norms.TukeyBiweight(c=4.685)).fit(conv="coefs", tol=1e-10)
+    # RLM has no leverage adjustment; with leverages ~k/n the fits agree closely
+    assert_allclose(beta[0], ref.params, rtol=2e-3)
+    # SEs: Huber's H1 (RLM) vs Street et al.'s sigma floored by the OLS blend (robustfit),
+    # which the 15 outliers raise by ~5 % here
+    assert_allclose(np.sqrt(np.diag(cov[0])), ref.bse, rtol=0.15)
+    assert w[0][np.abs(y - X @ beta[0]) > 10].max() == 0.0
+    assert 560 < dof[0] < 600
+
+
+def test_robust_fit_without_outliers_is_close_to_ols():
+    rng = np.random.default_rng(8)
+    X = np.column_stack([np.sin(np.arange(500) / 20.0), np.ones(500)])
+    y = X @ [1.0, 0.0] + rng.standard_normal(500)
+    beta, cov, _, _ = robust_fit(X[None], y[None])
+    ols = fit_ols(X, y[:, None])
+    assert_allclose(beta[0], ols.beta[0], atol=0.3 * np.sqrt(ols.cov[0, 0, 0]))
+
+
+def test_ar_solver_recovers_beta_and_se_on_white_innovations():
+    rng = np.random.default_rng(9)
+    n, m = 3000, 40
+    X = np.column_stack([np.sin(np.arange(n) / 40.0) > 0, np.ones(n)]).astype(float)
+    noise = lfilter([1.0], [1.0, -0.8], rng.standard_normal((n, m)), axis=0)
+    Y = X @ np.array([[1.0, 0.0]]).T + noise
+    res = fit_ar(X, Y, pmax=20)
+    z = (res.beta[:, 0] - 1.0) / np.sqrt(res.cov[:, 0, 0])
+    assert abs(z.mean()) < 0.5 and 0.7 < z.std() < 1.3
+    assert np.median(res.ar_order) == 1
+
+
+def test_ar_irls_is_scale_equivariant_and_stops():
+    rng = np.random.default_rng(10)
+    n = 1500
+    X = np.column_stack([np.sin(np.arange(n) / 25.0), np.ones(n)])
+    Y = X @ np.array([[1.0, 0.0]]).T + lfilter([1], [1, -0.6], rng.standard_normal((n, 3)), axis=0)
+    a = fit_ar_irls(X, Y, pmax=20)
+    b = fit_ar_irls(X, Y * 1e-6, pmax=20)
+    assert_allclose(b.beta, a.beta * 1e-6, rtol=1e-6)
+    assert_allclose(b.dof, a.dof, rtol=1e-6)
+    assert (a.n_iter >= 1).all() and (a.n_iter <= 10).all()
