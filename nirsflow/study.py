@@ -290,6 +290,10 @@ def analyse_study(study: Study | str | os.PathLike, out: str | os.PathLike, *,
         raise UserError(f"--workers must be >= 1, got {workers}")
     beh_cfg = _behaviour_config(config)
     out = Path(out)
+    root = study.root.resolve()
+    if out.resolve() == root or out.resolve() in root.parents:
+        raise UserError("the results folder would replace the study folder", path=out,
+                        hint="give --out a folder outside the study")
 
     # behaviour first: cheap, and a bad log fails the run before the long fNIRS work
     trials = study_trials(study, config=beh_cfg, workers=workers, progress=progress)

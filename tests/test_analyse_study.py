@@ -250,6 +250,12 @@ def test_cli_unreadable_log_exits_2(study, tmp_path, capsys):
     assert not (tmp_path / "R").exists()
 
 
+def test_results_may_not_replace_the_study(study, capsys):
+    assert cli_main([str(study), "--out", str(study.parent), "-q"]) == 2
+    assert "would replace the study folder" in capsys.readouterr().err
+    assert (study / "rois.toml").is_file()
+
+
 def test_cli_no_participants_exits_2(tmp_path, capsys):
     (tmp_path / "EMPTY").mkdir()
     assert cli_main([str(tmp_path / "EMPTY"), "--out", str(tmp_path / "R")]) == 2

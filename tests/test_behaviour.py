@@ -133,8 +133,22 @@ def test_distance_matches_dense_sampling(pts, poly):
     brute = np.linalg.norm(pts[:, None] - dense[None], axis=2).min(axis=1)
     seg = np.linalg.norm(np.diff(poly, axis=0), axis=1).max()
     d = distance_to_polyline(pts, poly)
-    assert np.all(d <= brute + 1e-9)
+    assert np.all(d <= brute + 1e-7)
     assert np.all(brute - d <= seg / 2000 + 1e-9)
+
+
+def test_distance_matches_the_direct_formula_far_from_the_origin():
+    """A realistic route (300 vertices, 1 km from the origin) against the textbook projection
+    onto each segment in turn: the matrix expansion must not lose centimetres to rounding."""
+    rng = np.random.default_rng(1)
+    s = np.linspace(0, 6, 300)
+    poly = np.column_stack([5 * s, np.sin(s), 0.1 * s]) + 1000.0
+    pts = poly[rng.integers(0, 300, 2000)] + rng.normal(0, 0.05, (2000, 3))
+    ref = np.full(len(pts), np.inf)
+    for a, b in zip(poly[:-1], poly[1:]):
+        u = np.clip((pts - a) @ (b - a) / ((b - a) @ (b - a)), 0, 1)
+        ref = np.minimum(ref, np.linalg.norm(pts - a - u[:, None] * (b - a), axis=1))
+    assert_allclose(distance_to_polyline(pts, poly), ref, rtol=1e-9, atol=1e-12)
 
 
 def test_resample_by_arc_length():

@@ -81,9 +81,10 @@ def test_whitening_equals_lfilter_with_the_toolbox_offset():
     Xw, Yw = whiten_design(X, f), whiten_data(Y, f)
     for c in range(2):
         # NIRS toolbox myFilter: subtract the first sample, filter, add sum(f) * first sample
-        assert_allclose(Xw[c], lfilter(f[c], 1, X - X[0], axis=0) + f[c].sum() * X[0], atol=1e-12)
-        ref = lfilter(f[c], 1, Y[:, c] - Y[0, c]) + f[c].sum() * Y[0, c]
-        assert_allclose(Yw[:, c], ref, atol=1e-12)
+        ref = lfilter(f[c], 1, X - X[0], axis=0) + f[c].sum() * X[0]
+        assert_allclose(Xw[c].T, ref, atol=1e-12)  # whiten_design is (m, k, n)
+        ref_y = lfilter(f[c], 1, Y[:, c] - Y[0, c]) + f[c].sum() * Y[0, c]
+        assert_allclose(Yw[:, c], ref_y, atol=1e-12)
 
 
 def test_bisquare_and_mad_sigma():
@@ -102,7 +103,7 @@ def test_satterthwaite_dof_equals_the_n_by_n_formula(n, k, seed):
     Xw = rng.standard_normal((2, n, k))
     w = rng.uniform(0.0, 1.0, (2, n))
     w[:, : n // 10] = 0.0
-    got = satterthwaite_dof(w, Xw)
+    got = satterthwaite_dof(w, Xw.transpose(0, 2, 1))
     for c in range(2):
         A = w[c][:, None] * Xw[c]
         H = np.diag(w[c]) - A @ np.linalg.pinv(A.T @ A) @ A.T  # the toolbox's n x n H
@@ -112,7 +113,7 @@ def test_satterthwaite_dof_equals_the_n_by_n_formula(n, k, seed):
 
 def test_satterthwaite_dof_is_n_minus_k_without_weights():
     Xw = np.random.default_rng(6).standard_normal((1, 100, 4))
-    assert_allclose(satterthwaite_dof(np.ones((1, 100)), Xw), [96.0])
+    assert_allclose(satterthwaite_dof(np.ones((1, 100)), Xw.transpose(0, 2, 1)), [96.0])
 
 
 def test_robust_fit_matches_statsmodels_rlm_tukey():
@@ -121,7 +122,7 @@ def test_robust_fit_matches_statsmodels_rlm_tukey():
     X = np.column_stack([np.sin(np.arange(n) / 30.0), np.ones(n)])
     y = X @ [2.0, 1.0] + rng.standard_normal(n)
     y[rng.choice(n, 15, replace=False)] += 25.0  # outliers
-    beta, cov, w, dof = robust_fit(X[None], y[None], c=4.685)
+    beta, cov, w, dof = robust_fit(X.T[None], y[None], c=4.685)
     ref = sm.RLM(y, X, M=sm.robust.norms.TukeyBiweight(c=4.685)).fit(conv="coefs", tol=1e-10)
     # RLM has no leverage adjustment; with leverages ~k/n the fits agree closely
     assert_allclose(beta[0], ref.params, rtol=2e-3)
@@ -136,7 +137,7 @@ def test_robust_fit_without_outliers_is_close_to_ols():
     rng = np.random.default_rng(8)
     X = np.column_stack([np.sin(np.arange(500) / 20.0), np.ones(500)])
     y = X @ [1.0, 0.0] + rng.standard_normal(500)
-    beta, cov, _, _ = robust_fit(X[None], y[None])
+    beta, cov, _, _ = robust_fit(X.T[None], y[None])
     ols = fit_ols(X, y[:, None])
     assert_allclose(beta[0], ols.beta[0], atol=0.3 * np.sqrt(ols.cov[0, 0, 0]))
 

@@ -148,3 +148,22 @@ def test_sector_clearance_against_dense_trimesh_reference():
         # coarse sampling only overestimates; the polygonal mesh overestimates by ≤ tess
         np.testing.assert_array_less(ref - tess - 1e-9, ours)
         np.testing.assert_array_less(ours, ref + 0.15**2 / (8 * np.maximum(ref, 0.05)) + 0.01)
+
+
+def test_pipe_overhead_left_buzzes_left_and_top():
+    from sim.world import Facility, Route, cylinder
+
+    # one pipe along x, up and to the left of a vehicle at the origin, 0.2 m off each face
+    gap = 0.2
+    pipe = cylinder([0.0, HALF[1] + gap + 0.05, HALF[2] + gap + 0.05], 0.05, 2.0, "x")
+    route = Route(np.array([[-1.0, 0, 0], [1.0, 0, 0]]), np.zeros(3), 0.0, np.array([1.0, 0, 0]), 0.5)
+    fac = Facility(_corridor(), 0, (pipe,), route, 0.0)
+    names = ("front_left", "left", "rear_left", "rear_right", "right", "front_right", "top", "bottom")
+    expected = gap * np.sqrt(2) + 0.05 * (np.sqrt(2) - 1)  # edge to pipe surface, along the diagonal
+    out_c, out_i = HapticDisplay(fac).query(_state(np.zeros(3), 0.0))
+    active = {n for n, i in zip(names, out_i, strict=True) if i > 0}
+    assert active == {"left", "top"}
+    assert out_c[1] == pytest.approx(expected, abs=1e-9) and out_c[6] == pytest.approx(expected, abs=1e-9)
+    set_c, set_i = HapticDisplay(fac, HapticConfig(clearance_mode="set")).query(_state(np.zeros(3), 0.0))
+    assert {n for n, i in zip(names, set_i, strict=True) if i > 0} == {"front_left", "left", "rear_left", "top"}
+    np.testing.assert_allclose(set_c[[0, 1, 2, 6]], expected, atol=1e-9)

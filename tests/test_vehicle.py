@@ -163,3 +163,29 @@ def test_physics_rate_override_is_validated():
     assert Vehicle(None, physics_hz=500).dt == pytest.approx(1 / 500)
     with pytest.raises(ValueError):
         Vehicle(None, physics_hz=50)
+
+
+def test_centerline_follower_clears_the_narrow_passage():
+    # a simple PD pilot on the centerline through the 1.175 m passage (0.3 m each side)
+    fac = build_facility(preset("small"), seed=3)
+    route = fac.route
+    v = Vehicle(fac)
+    start_s = 15.0  # in the room, 2 m before the narrow section (17–20 m)
+    t = route.tangent_at([start_s])[0]
+    v.reset(route.point_at([start_s])[0], math.atan2(t[1], t[0]))
+    contacts, s = [], start_s
+    while s < 21.5 and v.time < 40.0:
+        st = v.state()
+        _, arc = route.closest(st.position[None])
+        s = float(arc[0])
+        ahead = route.point_at([s + 0.8])[0]
+        err_w = ahead - st.position
+        yaw_err = (math.atan2(err_w[1], err_w[0]) - st.yaw + math.pi) % (2 * math.pi) - math.pi
+        err_b = st.rotation().T @ (route.point_at([s])[0] - st.position)
+        nu = st.body_velocity
+        cmd = np.clip([0.35, 3.0 * err_b[1] - 1.5 * nu[1], 3.0 * err_b[2] - 1.5 * nu[2],
+                       1.5 * yaw_err - 0.3 * nu[5]], -1, 1)
+        v.step(cmd, 4)
+        contacts.append(v.state().in_collision)
+    assert s >= 21.5, "the pilot did not get through"
+    assert not any(contacts)

@@ -240,3 +240,14 @@ def test_distance_facing_sees_only_what_is_in_front():
     d90 = fac.distance_facing(pts[2:3], normals[2:3], cos_half_angle=0.0, reach=3.0)
     assert d90[0] == pytest.approx(0.4)
     assert fac.distance(pts[:1])[0] == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_default_facility_any_seed_keeps_the_centerline_clear(seed):
+    cfg = preset("default")
+    fac = build_facility(cfg, seed)
+    assert fac.route.length == pytest.approx(sum(s.length for s in cfg.sections))
+    d = fac.distance(fac.route.point_at(np.linspace(0, fac.route.length, 1500)))
+    assert d.min() >= cfg.envelope.height / 2 + min(s.clearance for s in cfg.sections) - 1e-9
+    # the target zone and the water behind the start are free
+    assert fac.distance(fac.route.target_center[None])[0] >= cfg.target_radius - 1e-9

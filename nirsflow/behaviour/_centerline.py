@@ -42,7 +42,11 @@ def distance_to_polyline(points, polyline) -> np.ndarray:
     For a segment a→b and a point p the closest point is
     ``a + clip(((p - a)·(b - a)) / |b - a|², 0, 1) (b - a)``; the distance to
     the polyline is the minimum over its segments (degenerate segments reduce
-    to their vertex).
+    to their vertex). The squared distances to every segment are expanded into
+    matrix products to find each point's nearest segment; the distances to it
+    and its two neighbours are then computed directly (the expansion only
+    ranks; a rounding-level tie between non-adjacent segments can cost at most
+    ~1e-7 of the coordinates' scale).
     """
     p = _as_points(points, "points")
     v = _as_points(polyline, "polyline")
@@ -50,17 +54,28 @@ def distance_to_polyline(points, polyline) -> np.ndarray:
         raise ValueError("polyline has no vertices")
     if len(v) == 1:
         return np.linalg.norm(p - v[0], axis=1)
+    origin = v.mean(axis=0)  # centred coordinates keep the expansion below accurate
+    p, v = p - origin, v - origin
     a, ab = v[:-1], np.diff(v, axis=0)  # (s, 3)
     ab2 = np.einsum("ij,ij->i", ab, ab)
-    safe = np.where(ab2 > 0, ab2, 1.0)
+    inv = np.divide(1.0, ab2, out=np.zeros_like(ab2), where=ab2 > 0)
+    a_ab = np.einsum("ij,ij->i", a, ab)
+    a2 = np.einsum("ij,ij->i", a, a)
     out = np.empty(len(p))
     for start in range(0, len(p), _BLOCK):
-        blk = p[start:start + _BLOCK]
-        ap = blk[:, None, :] - a[None, :, :]  # (b, s, 3)
-        u = np.clip(np.einsum("bsk,sk->bs", ap, ab) / safe, 0.0, 1.0)
-        u = np.where(ab2 > 0, u, 0.0)
-        d = ap - u[:, :, None] * ab[None, :, :]
-        out[start:start + _BLOCK] = np.sqrt(np.einsum("bsk,bsk->bs", d, d).min(axis=1))
+        blk = p[start:start + _BLOCK]  # (b, 3)
+        # Candidates by |p - a - u·ab|² = |p|² - 2p·a + |a|² - 2u(p·ab - a·ab) + u²|ab|²,
+        # all from matrix products; the exact distance is then taken near the best.
+        p_ab = blk @ ab.T - a_ab  # (b, s) = (p - a)·ab
+        u = np.clip(p_ab * inv, 0.0, 1.0)
+        d2 = (np.einsum("ij,ij->i", blk, blk)[:, None] - 2 * blk @ a.T + a2
+              - 2 * u * p_ab + u**2 * ab2)
+        j = np.argmin(d2, axis=1)  # the nearest segment and its neighbours, (b, 3)
+        best = np.clip(j[:, None] + np.array([-1, 0, 1]), 0, len(a) - 1)
+        ap = blk[:, None, :] - a[best]  # (b, k, 3)
+        uu = np.clip(np.einsum("bkj,bkj->bk", ap, ab[best]) * inv[best], 0.0, 1.0)
+        diff = ap - uu[..., None] * ab[best]
+        out[start:start + _BLOCK] = np.sqrt(np.einsum("bkj,bkj->bk", diff, diff).min(axis=1))
     return out
 
 

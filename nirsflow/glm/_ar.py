@@ -141,31 +141,60 @@ def whiten_data(Y: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 
 def whiten_design(X: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """The shared design X (n_times, k) filtered with each channel's f: shape (m, n_times, k)."""
+    """The shared design X (n_times, k) filtered with each channel's f.
+
+    Returns
+    -------
+    ndarray of shape (m, k, n_times)
+        Channel-major and time-last, so that each channel's regressors are
+        contiguous rows (the weighted Gram products below run on them).
+    """
     n, k = X.shape
     m, p1 = f.shape
     p = p1 - 1
-    xpad = np.vstack([np.repeat(X[:1], p, axis=0), X])
-    windows = np.lib.stride_tricks.sliding_window_view(xpad, p1, axis=0)  # (n, k, p+1); [.., w] = x[t-p+w]
+    xpad = np.hstack([np.repeat(X.T[:, :1], p, axis=1), X.T])  # (k, n + p)
+    windows = np.lib.stride_tricks.sliding_window_view(xpad, p1, axis=1)  # (k, n, p+1): x[t-p+w]
     frev = f[:, ::-1]  # lag l sits at window position p - l
-    out = np.empty((m, n, k))
+    out = np.empty((m, k, n))
     for t0 in range(0, n, _BLOCK):
         t1 = min(n, t0 + _BLOCK)
-        out[:, t0:t1, :] = np.tensordot(frev, windows[t0:t1], axes=([1], [2]))
+        out[:, :, t0:t1] = np.tensordot(frev, windows[:, t0:t1], axes=([1], [2]))
     return out
 
 
+def weighted_gram(XT: np.ndarray, w: np.ndarray | None, work: np.ndarray) -> np.ndarray:
+    """XᵀWX per channel: XT (m, k, n), w (m, n) or None, ``work`` a scratch of XT's shape.
+
+    The weighted rows go to ``work`` (left there for the caller's XᵀWy);
+    one channel at a time keeps each product in cache.
+    """
+    m, k, _ = XT.shape
+    gram = np.empty((m, k, k))
+    for c in range(m):
+        if w is None:
+            work[c] = XT[c]
+        else:
+            np.multiply(XT[c], w[c], out=work[c])
+        np.matmul(work[c], XT[c].T, out=gram[c])
+    return gram
+
+
 def batched_wls(
-    Xw: np.ndarray, yw: np.ndarray, w: np.ndarray | None = None
+    XT: np.ndarray, yw: np.ndarray, w: np.ndarray | None = None, work: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Solve (XᵀWX) β = XᵀWy per channel. Xw (m, n, k), yw (m, n), w (m, n) or None.
+    """Solve (XᵀWX) β = XᵀWy per channel. XT (m, k, n), yw (m, n), w (m, n) or None.
 
     Returns β (m, k) and (XᵀWX)⁻¹ (m, k, k).
     """
-    xt = Xw.transpose(0, 2, 1) if w is None else (Xw * w[..., None]).transpose(0, 2, 1)
-    gram_inv = np.linalg.inv(xt @ Xw)
-    beta = (gram_inv @ (xt @ yw[..., None]))[..., 0]
+    work = np.empty_like(XT) if work is None else work
+    gram_inv = np.linalg.inv(weighted_gram(XT, w, work))
+    beta = (gram_inv @ (work @ yw[..., None]))[..., 0]
     return beta, gram_inv
+
+
+def predict(XT: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    """Xβ per channel: XT (m, k, n), beta (m, k) → (m, n)."""
+    return (beta[:, None, :] @ XT)[:, 0, :]
 
 
 def fit_ar(
@@ -190,9 +219,9 @@ def fit_ar(
     ols = fit_ols(X, Y)
     coefs, orders = fit_ar_coefficients(Y - X @ ols.beta.T, pmax=pmax, order=order)
     f = whitening_filters(coefs)
-    Xw, yw = whiten_design(X, f), whiten_data(Y, f).T
-    beta, gram_inv = batched_wls(Xw, yw)
-    r = yw - (Xw @ beta[..., None])[..., 0]
+    XT, yw = whiten_design(X, f), whiten_data(Y, f).T
+    beta, gram_inv = batched_wls(XT, yw)
+    r = yw - predict(XT, beta)
     sigma2 = np.einsum("mn,mn->m", r, r) / (n - k)
     m = Y.shape[1]
     return SolverResult(

@@ -24,7 +24,9 @@ Per channel, vectorised across the channels of one design:
       (95 % efficiency at the normal); r_adj = r / √(1 − h) with h the
       leverages of X_f (DuMouchel & O'Brien), s = MAD/0.6745 of r_adj
       (the median of |r_adj| leaving out the k − 1 smallest, as MATLAB's
-      ``robustfit``); inner loop until every |Δβ| ≤ 10⁻⁴·|β| or 50 passes.
+      ``robustfit``); inner loop until every |Δβ| ≤ 10⁻⁴·|β| or 50 passes,
+      starting from OLS in the first outer pass and from the previous β after
+      (the same fixed point, reached in fewer passes).
 3. Scale: Street, Carroll & Ruppert's (1988) robust σ (MATLAB's
    ``statrobustsigma``), floored as ``robustfit`` does by the OLS/robust blend;
    cov(β) = s² (X_fᵀ W X_f)⁻¹.
@@ -38,7 +40,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._ar import fit_ar_coefficients, whiten_data, whiten_design, whitening_filters
+from ._ar import (
+    batched_wls,
+    fit_ar_coefficients,
+    predict,
+    whiten_data,
+    whiten_design,
+    whitening_filters,
+)
 from ._ols import SolverResult, fit_ols
 
 _INNER_TOL = 1e-4
@@ -111,32 +120,22 @@ def _robust_sigma(radj: np.ndarray, s: np.ndarray, h: np.ndarray, c: float, k: i
     return kk * np.sqrt(m2) * st[:, 0] / m1
 
 
-def _wls(
-    Xw: np.ndarray, yw: np.ndarray, w: np.ndarray | None, work: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Weighted LS per channel with a scratch buffer ``work`` of Xw's shape."""
-    if w is None:
-        work[...] = Xw
-    else:
-        np.multiply(Xw, w[..., None], out=work)
-    xt = work.transpose(0, 2, 1)
-    gram_inv = np.linalg.inv(xt @ Xw)
-    return (gram_inv @ (xt @ yw[..., None]))[..., 0], gram_inv
-
-
 def robust_fit(
-    Xw: np.ndarray, yw: np.ndarray, *, c: float = 4.685
+    XT: np.ndarray, yw: np.ndarray, *, c: float = 4.685, start: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Tukey-bisquare IRLS per channel (MATLAB ``robustfit`` semantics).
 
     Parameters
     ----------
-    Xw : ndarray of shape (m, n, k)
-        Whitened design of each channel.
+    XT : ndarray of shape (m, k, n)
+        Whitened design of each channel, time last (:func:`._ar.whiten_design`).
     yw : ndarray of shape (m, n)
         Whitened data.
     c : float
         Tuning constant.
+    start : ndarray of shape (m, k), optional
+        Where the iterations start (default: the OLS fit of the whitened data,
+        as ``robustfit``); AR-IRLS passes the previous outer iterate.
 
     Returns
     -------
@@ -148,14 +147,17 @@ def robust_fit(
     dof : ndarray of shape (m,)
         Satterthwaite degrees of freedom (:func:`satterthwaite_dof`).
     """
-    m, n, k = Xw.shape
-    work = np.empty_like(Xw)  # one scratch buffer: fresh (m, n, k) allocations are slow
-    beta, gram_inv = _wls(Xw, yw, None, work)
-    np.matmul(Xw, gram_inv, out=work)
-    h = np.minimum(_LEVERAGE_MAX, np.multiply(work, Xw, out=work).sum(axis=-1))
+    m, k, n = XT.shape
+    work = np.empty_like(XT)  # one scratch buffer: fresh (m, k, n) allocations are slow
+    beta, gram_inv = batched_wls(XT, yw, None, work)
+    np.matmul(gram_inv, XT, out=work)
+    h = np.minimum(_LEVERAGE_MAX, np.multiply(work, XT, out=work).sum(axis=1))
     adj = 1.0 / np.sqrt(1.0 - h)
-    r = yw - (Xw @ beta[..., None])[..., 0]
+    r = yw - predict(XT, beta)
     ols_s = np.sqrt(np.einsum("mn,mn->m", r, r) / (n - k))
+    if start is not None:
+        beta = start
+        r = yw - predict(XT, beta)
     tiny_s = 1e-6 * yw.std(axis=1)
     tiny_s = np.where(tiny_s > 0, tiny_s, 1.0)
     w = np.ones((m, n))
@@ -164,22 +166,22 @@ def robust_fit(
         s = np.maximum(mad_sigma(radj, k), tiny_s)
         radj /= (c * s)[:, None]
         w = tukey_bisquare(radj)
-        new, gram_inv = _wls(Xw, yw, w, work)
+        new, gram_inv = batched_wls(XT, yw, w, work)
         done = np.abs(new - beta) <= _INNER_TOL * np.maximum(np.abs(new), np.abs(beta))
         beta = new
-        r = yw - (Xw @ beta[..., None])[..., 0]
+        r = yw - predict(XT, beta)
         if done.all():
             break
     radj = r * adj
     s_mad = np.maximum(mad_sigma(radj, k), tiny_s)
     robust_s = _robust_sigma(radj, s_mad, h, c, k)
     s = np.maximum(robust_s, np.sqrt((ols_s**2 * k**2 + robust_s**2 * n) / (k**2 + n)))
-    dof = satterthwaite_dof(w, Xw, work=work)
+    dof = satterthwaite_dof(w, XT, work=work)
     return beta, (s**2)[:, None, None] * gram_inv, w, dof
 
 
 def satterthwaite_dof(
-    w: np.ndarray, Xw: np.ndarray, *, work: np.ndarray | None = None
+    w: np.ndarray, XT: np.ndarray, *, work: np.ndarray | None = None
 ) -> np.ndarray:
     """Satterthwaite dof tr(H²)² / tr(H⁴), H = D − A(AᵀA)⁻¹Aᵀ, D = diag(w), A = D X_f.
 
@@ -195,24 +197,24 @@ def satterthwaite_dof(
     ----------
     w : ndarray of shape (m, n)
         Robust weights.
-    Xw : ndarray of shape (m, n, k)
-        Whitened design.
-    work : ndarray of shape (m, n, k), optional
+    XT : ndarray of shape (m, k, n)
+        Whitened design, time last.
+    work : ndarray of shape (m, k, n), optional
         Scratch buffer (overwritten).
 
     Returns
     -------
     ndarray of shape (m,)
     """
-    m, n, k = Xw.shape
-    A = np.multiply(Xw, w[..., None], out=work if work is not None else None)
-    g_inv = np.linalg.pinv(A.transpose(0, 2, 1) @ A, hermitian=True)
-    C = (A.transpose(0, 2, 1) * w[:, None, :]) @ A
+    m, k, n = XT.shape
+    A = np.multiply(XT, w[:, None, :], out=work)  # Aᵀ per channel, (m, k, n)
+    g_inv = np.linalg.pinv(A @ A.transpose(0, 2, 1), hermitian=True)
+    C = (A * w[:, None, :]) @ A.transpose(0, 2, 1)
     rho = np.empty((m, n))
-    row = np.empty((n, k))
-    for i in range(m):  # per channel, so that no second (m, n, k) array is needed
-        np.matmul(A[i], g_inv[i], out=row)
-        rho[i] = np.einsum("nk,nk->n", row, A[i])
+    rows = np.empty((k, n))
+    for i in range(m):  # per channel, so that no second (m, k, n) array is needed
+        np.matmul(g_inv[i], A[i], out=rows)
+        rho[i] = np.einsum("kn,kn->n", rows, A[i])
     gc = g_inv @ C
     tr_m2 = np.einsum("mij,mji->m", gc, gc)
     w2 = w**2
@@ -277,8 +279,9 @@ def fit_ar_irls(
             else:
                 coefs, orders[sel] = fit_ar_coefficients(resid, pmax=pmax)
             f = whitening_filters(coefs)
-            Xw, yw = whiten_design(X, f), whiten_data(y, f).T
-            new, cov[sel], _, dof[sel] = robust_fit(Xw, yw, c=c)
+            XT, yw = whiten_design(X, f), whiten_data(y, f).T
+            warm = beta[sel] if n_iter[sel].min() > 0 else None
+            new, cov[sel], _, dof[sel] = robust_fit(XT, yw, c=c, start=warm)
             change = np.linalg.norm(new - beta[sel], axis=1) / np.linalg.norm(beta[sel], axis=1)
             beta[sel] = new
             n_iter[sel] += 1

@@ -1,9 +1,10 @@
 """The four terms of the DAVS cost J(c) (paper III-B), evaluated for all candidates at once.
 
 Shapes: C candidates, P points, B depth bins. Every function is pure and
-vectorised over candidates × points; the pair loops run in blocks of about
-65k pairs so that the temporaries stay in cache (:mod:`sim.davs.reference`
-holds the per-candidate loops these are tested against).
+vectorised over candidates × points; the pair loops run in blocks of 255
+points so that the temporaries stay in cache and per-block counts fit a
+uint8 (:mod:`sim.davs.reference` holds the per-candidate loops these are
+tested against).
 
 Both point terms work relative to the ROV: with q = p − p_rov,
 u = c − p_rov, L = |u| and the sight-line direction d = −u/L, the paper's
@@ -33,8 +34,8 @@ __all__ = [
 ]
 
 _BLOCK_POINTS = 255
-"""Points per block of the pair loops: partial counts fit a uint8, and a block of
-(255, C) float64 temporaries stays in cache for a few hundred candidates."""
+"""Points per block of the pair loops: per-block counts fit a uint8, and the
+(255, C) float64 temporaries stay in cache for a few hundred candidates."""
 
 
 def _array(x, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
@@ -48,18 +49,13 @@ def _array(x, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
 
 
 def _sight_lines(candidates, p_rov) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Checked candidates (C, 3), the ROV position (3,), L (C,) and d (C, 3)."""
+    """Check the inputs; return p_rov (3,), L = |c − p_rov| (C,) and d = (p_rov − c)/L (C, 3)."""
     c = _array(candidates, "candidates", (None, 3))
     p = _array(p_rov, "p_rov", (3,))
     length = np.linalg.norm(c - p, axis=1)
     if np.any(length <= 0.0):
         raise ValueError("a candidate coincides with p_rov: its sight line is undefined")
     return p, length, (p - c) / length[:, None]
-
-
-def _count(mask: np.ndarray) -> np.ndarray:
-    """Column sums (C,) of a point-major boolean block (n ≤ 255, C), in uint8: fast, no overflow."""
-    return np.add.reduce(mask.view(np.uint8), axis=0, dtype=np.uint8)
 
 
 def occlusion_cost(candidates, p_rov, points, *, cylinder_radius: float) -> np.ndarray:

@@ -62,12 +62,12 @@ class Viewpoint:
     index: int = -1
 
     @property
-    def T_wv(self) -> np.ndarray:  # noqa: N802 (the paper's name)
+    def T_wv(self) -> np.ndarray:
         """Camera pose T_wv ∈ SE(3), shape (4, 4): ROS-convention camera → world."""
         return pose_matrix(self.rotation, self.position)
 
     @property
-    def T_wc(self) -> np.ndarray:  # noqa: N802
+    def T_wc(self) -> np.ndarray:
         """Pose of the OpenCV-convention camera (X right, Y down, Z fwd) → world, (4, 4)."""
         return opencv_pose(self.T_wv)
 

@@ -188,6 +188,7 @@ class SyntheticOperator:
             self.latency_s,
             min_latency_s=config.move_and_wait_delay_s * skill,
             settle_s=config.settle_s,
+            move_s=2.0 * self.latency_s,
         )
         self._vis_rt: DelayLine[Telemetry] = DelayLine(traits.reaction_time_s)
         self._hap_rt: DelayLine[np.ndarray] = DelayLine(traits.haptic_reaction_time_s)
@@ -197,6 +198,7 @@ class SyntheticOperator:
         self._frames = 0
         self._view: tuple[np.ndarray, float] = (np.full(6, np.inf), 0.0)
         self.last_phase = "continuous"
+        self.last_limit = "cruise"
         self.last_margins = np.full(6, np.inf)
 
     # --- perception ------------------------------------------------------------------
@@ -342,25 +344,30 @@ class SyntheticOperator:
                 front_m = min(front_m, float(clearance[front].min()))
             tight_m = min(tight_m, float(clearance.min()))
 
-        # speed from perceived risk
-        speed = self._cruise * max(math.cos(heading_err), 0.0) ** 2
-        speed = min(
-            speed,
-            risk_limited_speed(
+        # speed from perceived risk; the binding limit is kept for diagnostics
+        limits = {
+            "cruise": self._cruise * max(math.cos(heading_err), 0.0) ** 2,
+            "front": risk_limited_speed(
                 front_m, latency_s=self.latency_s, stop_margin_m=self.cfg.stop_margin_m
             ),
-        )
-        speed = min(speed, max(preview_visible_m, 0.3) / max(self.latency_s, 0.5))
-        # sideways drift over one loop latency (v·τ·sin ψ_drift) must stay within the margins
-        drift = self.latency_s * math.sin(self.cfg.drift_angle_rad)
-        speed = min(speed, max(tight_m, 0.02) / max(drift, 1e-3))
-        if tel.in_collision:
-            speed = min(speed, 0.1)
-        speed = min(speed, target_dist)
+            "preview": max(preview_visible_m, 0.3) / max(self.latency_s, 0.5),
+            # sideways drift over one loop latency (v·τ·sin ψ_drift) must stay within the margins
+            "drift": max(tight_m, 0.02)
+            / max(self.latency_s * math.sin(self.cfg.drift_angle_rad), 1e-3),
+            "contact": 0.1 if tel.in_collision else math.inf,
+            "target": target_dist,
+        }
+        self.last_limit = min(limits, key=limits.__getitem__)
+        speed = limits[self.last_limit]
         surge_fb = 0.5 * (speed - float(tel.linear_velocity @ np.array([cy, sy, 0.0])))
         yaw_rate = wc * heading_err
 
-        phase = self._mw.update(t_ns * 1e-9, tight=tight_m < self.cfg.move_and_wait_margin_m)
+        # tight: a wall beside or ahead closer than the move-and-wait margin (depth is held)
+        side_m = min(float(margins[2]), float(margins[3]), front_m - self.cfg.stop_margin_m)
+        if self.haptic is not None and felt is not None:
+            side_m = min(side_m, float(clearance.min()))
+        tight = side_m < self.cfg.move_and_wait_margin_m * self.traits.caution
+        phase = self._mw.update(t_ns * 1e-9, tight=tight)
         self.last_phase = phase
         cmd = self.stick.command_for(np.array([speed + surge_fb, v_body[1], v_body[2], yaw_rate]))
         if phase == "wait":  # hands off the horizontal axes; depth is still held

@@ -68,6 +68,9 @@ class VehicleConfig(StrictModel):
         Gains of that hold: torque = −kp·angle − kd·rate (N·m/rad, N·m·s/rad).
     friction : float, default=0.3
         Sliding friction of hull–facility contacts.
+    hull_size : (3,) float, default=(0.457, 0.575, 0.254)
+        Collision box L × W × H, m (BlueROV2 frame, Blue Robotics technical
+        details; the Heavy retrofit keeps it).
     """
 
     mass: float = Field(13.5, gt=0)
