@@ -7,8 +7,15 @@ every pixel at once), run in the same process on the same scene.
 
 Scene: N Gaussians with random means in a 6 × 4 × 6 m box 2–8 m in front of
 a 320 × 240, 70° camera; log-uniform scales 2–10 cm, random orientations,
-opacities and degree-3 SH. Prints the best of ``--repeat`` wall times (the
-reference runs once), the ratio, and the largest difference of the images.
+opacities and degree-3 SH. Prints the best of ``--repeat`` wall times of
+the tile renderer (forward, and forward + backward), the reference's time
+and the ratio.
+
+The reference costs the same for every Gaussian (each is tested against all
+W·H pixels), so by default it renders the first ``--reference-subset``
+Gaussians and its time is scaled by N / subset (printed with "~"); the
+largest difference between the two renderers is measured on that subset.
+``--full-reference`` renders all N (minutes at 5k on a shared CPU).
 
 Usage: ``python benchmarks/bench_splat.py [--sizes 5000 20000] [--repeat 3] [--threads 2]``
 """
@@ -52,6 +59,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--height", type=int, default=240)
+    parser.add_argument("--reference-subset", type=int, default=500)
+    parser.add_argument("--full-reference", action="store_true")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     cam = Camera.look_at(
@@ -61,13 +70,15 @@ def main() -> None:
     print(f"{args.width}x{args.height}, {args.threads} threads, torch {torch.__version__}")
     for n in args.sizes:
         gmap = scene(n)
+        m = n if args.full_reference else min(n, args.reference_subset)
+        sub = gmap.select(torch.arange(n) < m)
         with torch.no_grad():
-            fast = render(gmap, cam)  # warm-up
+            render(gmap, cam)  # warm-up
             t_fast = best_of(lambda gm=gmap: render(gm, cam), args.repeat)
             t0 = time.perf_counter()
-            ref_rgb, _, _ = render_reference(gmap, cam)
-            t_ref = time.perf_counter() - t0
-        diff = float((fast.rgb - ref_rgb).abs().max())
+            ref_rgb, _, _ = render_reference(sub, cam)
+            t_ref = (time.perf_counter() - t0) * n / m
+            diff = float((render(sub, cam).rgb - ref_rgb).abs().max())
         train = gmap.detached(requires_grad=True)
 
         def fwd_bwd(gm=train) -> None:
@@ -76,8 +87,8 @@ def main() -> None:
         t_grad = best_of(fwd_bwd, args.repeat)
         print(
             f"N={n:6d}  tile {t_fast * 1e3:8.1f} ms  (fwd+bwd {t_grad * 1e3:8.1f} ms)  "
-            f"reference {t_ref * 1e3:9.1f} ms  ratio {t_ref / t_fast:6.1f}x  "
-            f"max|Δrgb| {diff:.1e}"
+            f"reference {'' if m == n else '~'}{t_ref * 1e3:9.1f} ms  "
+            f"ratio {t_ref / t_fast:6.1f}x  max|Δrgb| {diff:.1e} (on {m} Gaussians)"
         )
 
 

@@ -152,7 +152,7 @@ def run_trial(
     control_s, telemetry_s = link_delays(spec.delay_s, cfg.link)
     vehicle = Vehicle(facility, cfg.vehicle, physics_hz=cfg.physics_hz)
     vehicle.reset(route.start_position, route.start_yaw)
-    display = HapticDisplay(facility, cfg.haptics)
+    display = HapticDisplay(facility, cfg.haptics, half_extents=0.5 * np.asarray(cfg.vehicle.hull_size, float))
     half = 0.5 * np.asarray(cfg.vehicle.hull_size, float)  # the vehicle's box, m
     law = HapticLaw(
         directions=np.asarray(display.sector_directions, float),

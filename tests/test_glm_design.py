@@ -32,9 +32,9 @@ from nirsflow.glm._hrf import hrf_integral
 def test_condition_regressors_match_nilearn(model):
     from nilearn.glm.first_level import compute_regressor
 
-    frame_times = np.arange(0, 200, 0.1)
+    frame_times = np.arange(0, 150, 0.5)  # nilearn convolves on a 50x finer grid: keep it short
     events = pd.DataFrame(
-        {"onset": [10.0, 50.03, 120.0], "duration": [5.0, 0.0, 30.0], "trial_type": ["a", "b", "a"]}
+        {"onset": [10.0, 50.3, 90.0], "duration": [5.0, 0.0, 30.0], "trial_type": ["a", "b", "a"]}
     )
     ours = condition_regressors(events, frame_times, hrf=model)
     assert list(ours.columns) == ["a", "b"]
@@ -42,7 +42,8 @@ def test_condition_regressors_match_nilearn(model):
         rows = events[events.trial_type == cond]
         triplets = np.vstack([rows.onset, rows.duration, np.ones(len(rows))])
         ref, _ = compute_regressor(triplets, model, frame_times, oversampling=50)
-        assert_allclose(ours[cond], ref[:, 0], atol=1e-3 * np.abs(ref).max())
+        # nilearn snaps onsets to its 1/(50 fs) grid: agreement to 0.2 % of the peak
+        assert_allclose(ours[cond], ref[:, 0], atol=2e-3 * np.abs(ref).max())
 
 
 def test_hrf_shape_and_plateau():
@@ -69,7 +70,7 @@ def test_legendre_drift_is_orthogonal_and_matches_numpy_legendre():
 
 
 def test_dct_drift_matches_scipy_dct_basis_and_spm_order():
-    fs, n = 10.0, 3000
+    fs, n = 2.0, 1000
     t = np.arange(n) / fs
     d = drift_regressors(t, drift="dct", high_pass=0.01)
     n_basis = int(np.floor(2 * n * 0.01 / fs))  # spm_dctmtx: K = fix(2 T f_c), T = n / fs

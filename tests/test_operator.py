@@ -163,7 +163,19 @@ def test_margins_from_rays_in_a_corridor():
     dirs = view_rays(PerceptionConfig(hfov_deg=360, vfov_deg=180, rays_h=16, rays_v=5))
     r = c.raycast(np.zeros((len(dirs), 3)), dirs, 10.0)
     m = margins_from_hits(r[:, None] * dirs, HALF)
-    assert_allclose(m, [3 - 0.23, 2 - 0.23, 0.6 - 0.29, 0.6 - 0.29, 0.5 - 0.13, 0.5 - 0.13])
+    assert_allclose(
+        m, [3 - 0.23, 2 - 0.23, 0.6 - 0.29, 0.6 - 0.29, 0.5 - 0.13, 0.5 - 0.13, 3 - 0.23, 3 - 0.23]
+    )
+
+
+def test_front_margin_halves_see_an_offset_opening():
+    # a wall 1 m ahead with an opening |y| < 0.3 centred 0.25 m to the left of the vehicle:
+    # the right half of the path is blocked, the left half is free
+    ys = np.linspace(-0.39, 0.39, 40)
+    wall = np.c_[np.full(40, 1.0), ys, np.zeros(40)]
+    wall = wall[np.abs(ys - 0.25) >= 0.3]
+    m = margins_from_hits(wall, HALF)
+    assert m[6] == np.inf and m[7] == pytest.approx(1.0 - 0.23)
 
 
 def test_margins_none_seen_is_inf():

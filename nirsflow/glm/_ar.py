@@ -26,6 +26,7 @@ from scipy.linalg import solve_triangular
 from ._ols import SolverResult, fit_ols
 
 _BLOCK = 2048  # time samples per block when whitening a shared design
+CHUNK_BYTES = 32e6  # channels are whitened and solved in chunks of about this size
 
 
 def _lag_gram(e: np.ndarray, pmax: int) -> np.ndarray:
@@ -216,17 +217,23 @@ def fit_ar(
         Fixed AR order.
     """
     n, k = X.shape
+    m = Y.shape[1]
     ols = fit_ols(X, Y)
     coefs, orders = fit_ar_coefficients(Y - X @ ols.beta.T, pmax=pmax, order=order)
     f = whitening_filters(coefs)
-    XT, yw = whiten_design(X, f), whiten_data(Y, f).T
-    beta, gram_inv = batched_wls(XT, yw)
-    r = yw - predict(XT, beta)
-    sigma2 = np.einsum("mn,mn->m", r, r) / (n - k)
-    m = Y.shape[1]
+    beta = np.empty((m, k))
+    cov = np.empty((m, k, k))
+    chunk = max(1, int(CHUNK_BYTES // (n * k * 8)))
+    for start in range(0, m, chunk):
+        sel = slice(start, start + chunk)
+        XT, yw = whiten_design(X, f[sel]), whiten_data(Y[:, sel], f[sel]).T
+        beta[sel], gram_inv = batched_wls(XT, yw)
+        r = yw - predict(XT, beta[sel])
+        sigma2 = np.einsum("mn,mn->m", r, r) / (n - k)
+        cov[sel] = sigma2[:, None, None] * gram_inv
     return SolverResult(
         beta=beta,
-        cov=sigma2[:, None, None] * gram_inv,
+        cov=cov,
         dof=np.full(m, float(n - k)),
         ar_order=orders,
         n_iter=np.ones(m, int),

@@ -41,6 +41,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._ar import (
+    CHUNK_BYTES,
     batched_wls,
     fit_ar_coefficients,
     predict,
@@ -54,7 +55,6 @@ _INNER_TOL = 1e-4
 _INNER_MAX = 50
 _LEVERAGE_MAX = 0.9999
 _MAD_NORMAL = 0.6745
-_CHUNK_BYTES = 32e6
 
 
 def tukey_bisquare(u: np.ndarray) -> np.ndarray:
@@ -265,7 +265,7 @@ def fit_ar_irls(
     orders = np.zeros(m, int)
     n_iter = np.zeros(m, int)
     active = np.ones(m, bool)
-    chunk = max(1, int(_CHUNK_BYTES // (n * k * 8)))
+    chunk = max(1, int(CHUNK_BYTES // (n * k * 8)))
     for _ in range(max_iter):
         idx = np.flatnonzero(active)
         if idx.size == 0:

@@ -166,6 +166,11 @@ class OperatorConfig(StrictModel):
     avoid_gain : float
         Lateral speed commanded per metre the judged margin is short of
         ``margin_m``, 1/s (at most the crossover frequency ωc).
+    align_range_m, align_speed_m_s : float
+        A surface seen ahead within ``align_range_m`` in one half of the
+        path makes the operator slide towards the other half, at up to
+        ``align_speed_m_s`` (scaled by ωc/ωc,max) — lining up with an
+        opening before entering it.
     haptic_gain : float
         Speed away from an actuator's side per unit of normalised intensity
         at the highest crossover frequency, m/s (scaled by ωc/ωc,max).
@@ -203,6 +208,8 @@ class OperatorConfig(StrictModel):
     stop_margin_m: float = Field(0.15, ge=0.0)
     drift_angle_rad: float = Field(0.15, gt=0.0)
     avoid_gain: float = Field(1.5, ge=0.0)
+    align_range_m: float = Field(1.5, gt=0.0)
+    align_speed_m_s: float = Field(0.4, ge=0.0)
     haptic_gain: float = Field(0.6, ge=0.0)
     prediction: float = Field(0.5, ge=0.0, le=1.0)
     move_and_wait_delay_s: float = Field(0.9, gt=0.0)

@@ -45,7 +45,7 @@ __all__ = [
     "yaw_of",
 ]
 
-MARGIN_AXES = ("front", "back", "left", "right", "up", "down")
+MARGIN_AXES = ("front", "back", "left", "right", "up", "down", "front_left", "front_right")
 """Order of the judged margins."""
 
 _PAD_M = 0.10  # a surface within this of the vehicle's swept box blocks that axis
@@ -151,12 +151,13 @@ def margins_from_hits(hits_body: np.ndarray, half_extents: np.ndarray) -> np.nda
 
     Returns
     -------
-    ndarray of shape (6,)
-        Margins front, back, left, right, up, down (m, ≥ 0; inf when no
-        surface is seen that way).
+    ndarray of shape (8,)
+        Margins front, back, left, right, up, down, and the front margin split
+        into the halves of the cross-section left (y ≥ 0) and right of the
+        centre line (m, ≥ 0; inf when no surface is seen that way).
     """
     h = hits_body[np.all(np.isfinite(hits_body), axis=1)]
-    out = np.full(6, np.inf)
+    out = np.full(8, np.inf)
     if h.size == 0:
         return out
     ex, ey, ez = half_extents
@@ -170,6 +171,8 @@ def margins_from_hits(hits_body: np.ndarray, half_extents: np.ndarray) -> np.nda
         ((h[:, 1] < 0) & ~in_y & in_z & along, ay - ey),
         ((h[:, 2] > 0) & ~in_z & in_y & along, az - ez),
         ((h[:, 2] < 0) & ~in_z & in_y & along, az - ez),
+        ((h[:, 0] > 0) & in_y & in_z & (h[:, 1] >= 0), ax - ex),
+        ((h[:, 0] > 0) & in_y & in_z & (h[:, 1] < 0), ax - ex),
     ]
     for k, (mask, gap) in enumerate(groups):
         if mask.any():

@@ -179,7 +179,7 @@ class SyntheticOperator:
         self._margin = config.margin_m * traits.caution
         self._cruise = config.cruise_speed_m_s * skill
         v = self.view
-        self._margin_err = OUProcess(rng, v.margin_error_rel / skill, tau_s=v.error_tau_s, size=6)
+        self._margin_err = OUProcess(rng, v.margin_error_rel / skill, tau_s=v.error_tau_s, size=8)
         self._pos_err = OUProcess(rng, v.position_error_m / skill, tau_s=v.error_tau_s, size=2)
         self._yaw_err = OUProcess(rng, v.heading_error_rad / skill, tau_s=v.error_tau_s, size=1)
         self._motor = OUProcess(rng, 1.0 / skill, tau_s=0.5, size=4)  # scaled per command
@@ -196,10 +196,10 @@ class SyntheticOperator:
         self._tangent = centerline.tangent_at(0.0)
         self._frame_every = max(1, round(config.rate_hz / config.perception_hz))
         self._frames = 0
-        self._view: tuple[np.ndarray, float] = (np.full(6, np.inf), 0.0)
+        self._view: tuple[np.ndarray, float] = (np.full(8, np.inf), 0.0)
         self.last_phase = "continuous"
         self.last_limit = "cruise"
-        self.last_margins = np.full(6, np.inf)
+        self.last_margins = np.full(8, np.inf)
 
     # --- perception ------------------------------------------------------------------
 
@@ -328,7 +328,10 @@ class SyntheticOperator:
         k_avoid = min(self.cfg.avoid_gain, wc)
         v_body[1] += k_avoid * (short[3] - short[2])
         v_body[2] += k_avoid * (short[5] - short[4])
-        tight_m = float(np.min(margins[2:]))
+        # a surface ahead in one half of the path: slide towards the free half
+        f_left, f_right = (min(max(1.0 - m / self.cfg.align_range_m, 0.0), 1.0) for m in margins[6:8])
+        v_body[1] += self.cfg.align_speed_m_s * (wc / self.cfg.crossover_max_rad_s) * (f_right - f_left)
+        tight_m = float(np.min(margins[2:6]))
         front_m = float(margins[0])
         if self.haptic is not None and felt is not None:
             h = self.haptic
@@ -370,8 +373,8 @@ class SyntheticOperator:
         phase = self._mw.update(t_ns * 1e-9, tight=tight)
         self.last_phase = phase
         cmd = self.stick.command_for(np.array([speed + surge_fb, v_body[1], v_body[2], yaw_rate]))
-        if phase == "wait":  # hands off the horizontal axes; depth is still held
-            cmd[[0, 1, 3]] = 0.0
+        if phase == "wait":  # hands off surge and sway; heading and depth are still held
+            cmd[[0, 1]] = 0.0
         cmd = np.clip(cmd, -1.0, 1.0)
         hand = self._hand.step(cmd, dt)
         # signal-dependent motor noise (Harris & Wolpert 1998): SD grows with the deflection

@@ -13,10 +13,10 @@ written as batched torch operations so that autograd gives the backward pass:
        skip αᵢ < 1/255;  stop before the Gaussian that takes T below 1e-4
        C = Σᵢ cᵢ αᵢ Tᵢ,  Tᵢ = Πⱼ<ᵢ (1 − αⱼ)
 
-   The sequential loop is replaced by its closed form: log Tᵢ is a segmented
-   (per-tile) exclusive cumulative sum of log(1 − α) in float64, and the early
-   stop is the mask log Tᵢ₊₁ ≥ log 1e-4 (T only decreases, so the mask keeps
-   exactly the Gaussians the loop would have blended).
+   The sequential loop is replaced by its closed form: per tile, log Tᵢ is an
+   exclusive cumulative sum of log(1 − α) along the depth-sorted list, and the
+   early stop is the mask log Tᵢ₊₁ ≥ log 1e-4 (T only decreases, so the mask
+   keeps exactly the Gaussians the loop would have blended).
 
 Depth is rendered as Σᵢ zᵢ αᵢ Tᵢ (MonoGS; divide by the accumulated alpha for
 the mean surface depth) and alpha as 1 − T_final.
@@ -105,27 +105,22 @@ def intersect_tiles(proj: Projection, *, width: int, height: int) -> TileInterse
     return TileIntersections(tile_ids[order], gauss_ids[order], tiles_x, tiles_y)
 
 
-def _tile_pixels(tile_ids: Tensor, tiles_x: int, dtype: torch.dtype) -> Tensor:
-    """Pixel-centre coordinates (u, v) of the tiles, shape (T, 256, 2)."""
-    offs = torch.arange(TILE, dtype=dtype)
-    grid = torch.stack(torch.meshgrid(offs, offs, indexing="xy"), dim=-1).reshape(-1, 2)
-    origin = torch.stack([tile_ids % tiles_x, tile_ids // tiles_x], dim=-1).to(dtype) * TILE
-    return origin[:, None, :] + grid[None, :, :]
+def _chunks(counts: Tensor) -> list[Tensor]:
+    """Non-empty tiles grouped, by increasing count, into batches of ≲ _CHUNK_ELEMENTS.
 
-
-def _chunks(tile_ids: Tensor) -> list[tuple[int, int]]:
-    """[start, stop) ranges of the sorted list, whole tiles only, ~_CHUNK_ELEMENTS each."""
-    if tile_ids.numel() == 0:
-        return []
-    bounds = torch.nonzero(tile_ids[1:] != tile_ids[:-1]).flatten() + 1
-    edges = [0, *bounds.tolist(), tile_ids.numel()]
-    per_chunk = max(1, _CHUNK_ELEMENTS // (TILE * TILE))
+    A batch of T tiles whose largest list has K entries costs T·K·256 elements;
+    sorting by count keeps the padding of the shorter lists small.
+    """
+    tiles = torch.nonzero(counts).flatten()
+    tiles = tiles[torch.argsort(counts[tiles], stable=True)]
+    sizes = counts[tiles].tolist()
     out, start = [], 0
-    for a, b in zip(edges[:-1], edges[1:]):
-        if b - start > per_chunk and a > start:
-            out.append((start, a))
-            start = a
-    out.append((start, edges[-1]))
+    for i, k in enumerate(sizes):
+        if i > start and (i + 1 - start) * k * TILE * TILE > _CHUNK_ELEMENTS:
+            out.append(tiles[start:i])
+            start = i
+    if sizes:
+        out.append(tiles[start:])
     return out
 
 
@@ -140,6 +135,9 @@ def composite_tiles(
     background: Tensor,
 ) -> tuple[Tensor, Tensor, Tensor]:
     """Blend the sorted Gaussians of every tile front to back.
+
+    Tiles are processed in batches of T tiles padded to the batch's longest
+    list (K entries, padding has α = 0), as (T, K, 256) tensors.
 
     Parameters
     ----------
@@ -159,42 +157,75 @@ def composite_tiles(
     """
     n_tiles = isect.tiles_x * isect.tiles_y
     dtype = colours.dtype
-    px = TILE * TILE
-    acc_rgb = torch.zeros(n_tiles, px, 3, dtype=dtype)
-    acc_depth = torch.zeros(n_tiles, px, dtype=dtype)
-    acc_log_t = torch.zeros(n_tiles, px, dtype=torch.float64)
+    counts = torch.bincount(isect.tile_ids, minlength=n_tiles)  # (tiles,)
+    offsets = torch.cumsum(counts, 0) - counts
+    basis = _local_basis(dtype)  # (6, P)
+    log_opac = torch.log(opacities)  # (N,)
+    # per Gaussian: colour, depth and 1, blended together (Σ αᵢTᵢ = 1 − T_final)
+    blend = torch.cat([colours, proj.depths[:, None], torch.ones_like(proj.depths)[:, None]], 1)
     log_t_min = math.log(T_MIN)
-    for a, b in _chunks(isect.tile_ids):
-        tid, gid = isect.tile_ids[a:b], isect.gauss_ids[a:b]  # (M,)
-        pix = _tile_pixels(tid, isect.tiles_x, dtype)  # (M, P, 2)
-        mu = proj.means2d[gid]  # (M, 2)
-        dx = mu[:, None, 0] - pix[..., 0]  # (M, P)
-        dy = mu[:, None, 1] - pix[..., 1]
-        con = proj.conics[gid]  # (M, 3); positive definite, so power ≤ 0
-        power = (-0.5 * con[:, None, 0]) * dx * dx + (-0.5 * con[:, None, 2]) * dy * dy
-        power = power - con[:, None, 1] * dx * dy
-        alpha = torch.clamp(opacities[gid][:, None] * torch.exp(power), max=ALPHA_MAX)
+    done_tiles, parts = [], []
+    for tiles in _chunks(counts):
+        k = int(counts[tiles[-1]])
+        slot = torch.arange(k)
+        valid = slot[None, :] < counts[tiles][:, None]  # (T, K)
+        entry = torch.where(valid, offsets[tiles][:, None] + slot[None, :], 0)
+        gid = isect.gauss_ids[entry]  # (T, K)
+        origin = torch.stack([tiles % isect.tiles_x, tiles // isect.tiles_x], -1).to(dtype) * TILE
+        coef = _power_coefficients(proj.means2d[gid] - origin[:, None, :], proj.conics[gid])
+        coef[..., 0] = coef[..., 0] + log_opac[gid]  # log(o·exp(power))
+        coef = torch.where(valid[..., None], coef, _PAD_COEF.to(dtype))  # (T, K, 6)
+        alpha = torch.clamp(torch.exp(coef @ basis), max=ALPHA_MAX)  # (T, K, P)
         alpha = torch.where(alpha < ALPHA_MIN, 0.0, alpha)
-        log_1m = torch.log1p(-alpha.to(torch.float64))  # (M, P)
-        # segmented exclusive cumsum of log(1 − α) within each tile
-        incl = torch.cumsum(log_1m, dim=0)
-        excl = incl - log_1m
-        seg_start = torch.ones_like(tid, dtype=torch.bool)
-        seg_start[1:] = tid[1:] != tid[:-1]
-        start_idx = torch.cummax(torch.where(seg_start, torch.arange(tid.numel()), 0), 0).values
-        base = excl[start_idx]  # (M, P)
-        log_t_incl = incl - base
-        keep = log_t_incl >= log_t_min
-        weight = torch.where(keep, alpha * torch.exp(excl - base).to(dtype), 0.0)  # (M, P)
-        acc_rgb = acc_rgb.index_add(0, tid, weight[..., None] * colours[gid][:, None, :])
-        acc_depth = acc_depth.index_add(0, tid, weight * proj.depths[gid][:, None])
-        acc_log_t = acc_log_t.index_add(0, tid, torch.where(keep, log_1m, 0.0))
-    t_final = torch.exp(acc_log_t).to(dtype)  # (T, P)
-    acc_rgb = acc_rgb + t_final[..., None] * background
+        log_1m = torch.log1p(-alpha)
+        log_t_incl = torch.cumsum(log_1m, dim=1)  # log T after each Gaussian
+        weight = torch.where(
+            log_t_incl >= log_t_min, alpha * torch.exp(log_t_incl - log_1m), 0.0
+        )  # αᵢ·Tᵢ, (T, K, P)
+        parts.append(torch.einsum("tkp,tkc->tpc", weight, blend[gid]))  # (T, P, 5)
+        done_tiles.append(tiles)
+    acc = torch.zeros(n_tiles, TILE * TILE, 5, dtype=dtype)
+    if done_tiles:
+        acc = acc.index_add(0, torch.cat(done_tiles), torch.cat(parts))
+    alpha_acc = acc[..., 4]
+    rgb = acc[..., :3] + (1.0 - alpha_acc)[..., None] * background
     return (
-        _untile(acc_rgb, isect, width, height),
-        _untile(acc_depth[..., None], isect, width, height)[..., 0],
-        _untile((1.0 - t_final)[..., None], isect, width, height)[..., 0],
+        _untile(rgb, isect, width, height),
+        _untile(acc[..., 3:4], isect, width, height)[..., 0],
+        _untile(acc[..., 4:5], isect, width, height)[..., 0],
+    )
+
+
+# Padding entries: power = −1e4, so α = 0.
+_PAD_COEF = torch.tensor([-1e4, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+
+def _local_basis(dtype: torch.dtype) -> Tensor:
+    """Monomials (1, x, y, x², y², xy) of the pixel centres in tile coordinates, (6, P)."""
+    offs = torch.arange(TILE, dtype=dtype)
+    y, x = torch.meshgrid(offs, offs, indexing="ij")
+    x, y = x.flatten(), y.flatten()
+    return torch.stack([torch.ones_like(x), x, y, x * x, y * y, x * y])
+
+
+def _power_coefficients(mu: Tensor, conics: Tensor) -> Tensor:
+    """Coefficients of power(x, y) = −½(a·dx² + c·dy²) − b·dx·dy, d = μ − (x, y).
+
+    In the monomials of ``_local_basis``; ``mu`` (…, 2) in tile coordinates,
+    ``conics`` (…, 3) = (a, b, c). Returns (…, 6).
+    """
+    mx, my = mu[..., 0], mu[..., 1]
+    a, b, c = conics[..., 0], conics[..., 1], conics[..., 2]
+    return torch.stack(
+        [
+            -0.5 * (a * mx * mx + c * my * my) - b * mx * my,
+            a * mx + b * my,
+            c * my + b * mx,
+            -0.5 * a,
+            -0.5 * c,
+            -b,
+        ],
+        dim=-1,
     )
 
 

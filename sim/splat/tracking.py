@@ -141,7 +141,7 @@ def track_frame(
         loss = photometric_loss(out.rgb, out.alpha, image, rgb_boundary=cfg.rgb_boundary)
         loss.backward()
         opt.step()
-        loss_value = float(loss)
+        loss_value = float(loss.detach())
         with torch.no_grad():
             update = torch.cat([rho, phi])
             pose = se3_exp(rho, phi) @ pose
