@@ -9,7 +9,8 @@ Scene: N Gaussians with random means in a 6 × 4 × 6 m box 2–8 m in front of
 a 320 × 240, 70° camera; log-uniform scales 2–10 cm, random orientations,
 opacities and degree-3 SH. Prints the best of ``--repeat`` wall times of
 the tile renderer (forward, and forward + backward), the reference's time
-and the ratio.
+and the ratio, in wall time and in process CPU time (all threads; the better
+figure on a shared machine).
 
 The reference costs the same for every Gaussian (each is tested against all
 W·H pixels), so by default it renders the first ``--reference-subset``
@@ -43,13 +44,15 @@ def scene(n: int, *, seed: int = 0) -> GaussianMap:
     )
 
 
-def best_of(fn, repeat: int) -> float:
-    times = []
+def best_of(fn, repeat: int) -> tuple[float, float]:
+    """Best wall time and best process CPU time (all threads) of ``repeat`` calls, s."""
+    wall, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return min(wall), min(cpu)
 
 
 def main() -> None:
@@ -74,21 +77,25 @@ def main() -> None:
         sub = gmap.select(torch.arange(n) < m)
         with torch.no_grad():
             render(gmap, cam)  # warm-up
-            t_fast = best_of(lambda gm=gmap: render(gm, cam), args.repeat)
-            t0 = time.perf_counter()
+            t_fast, c_fast = best_of(lambda gm=gmap: render(gm, cam), args.repeat)
+            t0, c0 = time.perf_counter(), time.process_time()
             ref_rgb, _, _ = render_reference(sub, cam)
             t_ref = (time.perf_counter() - t0) * n / m
+            c_ref = (time.process_time() - c0) * n / m
             diff = float((render(sub, cam).rgb - ref_rgb).abs().max())
         train = gmap.detached(requires_grad=True)
 
         def fwd_bwd(gm=train) -> None:
             render(gm, cam).rgb.sum().backward()
 
-        t_grad = best_of(fwd_bwd, args.repeat)
+        t_grad, c_grad = best_of(fwd_bwd, args.repeat)
+        est = "" if m == n else "~"
         print(
-            f"N={n:6d}  tile {t_fast * 1e3:8.1f} ms  (fwd+bwd {t_grad * 1e3:8.1f} ms)  "
-            f"reference {'' if m == n else '~'}{t_ref * 1e3:9.1f} ms  "
-            f"ratio {t_ref / t_fast:6.1f}x  max|Δrgb| {diff:.1e} (on {m} Gaussians)"
+            f"N={n:6d}  wall: tile {t_fast * 1e3:7.1f} ms (fwd+bwd {t_grad * 1e3:7.1f})  "
+            f"reference {est}{t_ref * 1e3:9.1f} ms  ratio {t_ref / t_fast:6.1f}x\n"
+            f"          cpu:  tile {c_fast * 1e3:7.1f} ms (fwd+bwd {c_grad * 1e3:7.1f})  "
+            f"reference {est}{c_ref * 1e3:9.1f} ms  ratio {c_ref / c_fast:6.1f}x  "
+            f"max|Δrgb| {diff:.1e} (on {m} Gaussians)"
         )
 
 

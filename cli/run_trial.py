@@ -9,6 +9,7 @@ Prints a progress bar over simulated seconds and a one-line summary
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
 from collections.abc import Sequence
@@ -62,6 +63,7 @@ def build_parser() -> OneLineParser:
 
 
 def _run(args: argparse.Namespace) -> int:
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's import chatter (MUJOCO_GL)
     from nirsflow.config import load_toml
     from sim.trial import TrialConfig, TrialSpec, run_trial
     from sim.trial_config import resolve_facility

@@ -77,8 +77,6 @@ class ParticipantResult:
     summary: dict
 
 
-def _behaviour_config(config: AnalysisConfig) -> BehaviourConfig:
-    return getattr(config, "behaviour", None) or BehaviourConfig()
 
 
 def _route_key(log) -> bytes:
@@ -288,7 +286,7 @@ def analyse_study(study: Study | str | os.PathLike, out: str | os.PathLike, *,
         study = discover_study(study, roi_map=config.roi.map)
     if workers < 1:
         raise UserError(f"--workers must be >= 1, got {workers}")
-    beh_cfg = _behaviour_config(config)
+    beh_cfg = config.behaviour
     out = Path(out)
     root = study.root.resolve()
     if out.resolve() == root or out.resolve() in root.parents:
@@ -313,7 +311,6 @@ def analyse_study(study: Study | str | os.PathLike, out: str | os.PathLike, *,
             _write_participant(r, tmp / "participants" / r.id)
         atomic_write_text(tmp / "config.json", json.dumps({
             "analysis": config.model_dump(mode="json"),
-            "behaviour": beh_cfg.model_dump(mode="json"),
             "config_hash": config_hash(config),
             "nirsflow_version": __version__,
             "study": str(study.root),

@@ -122,7 +122,8 @@ def test_robust_fit_matches_statsmodels_rlm_tukey():
     X = np.column_stack([np.sin(np.arange(n) / 30.0), np.ones(n)])
     y = X @ [2.0, 1.0] + rng.standard_normal(n)
     y[rng.choice(n, 15, replace=False)] += 25.0  # outliers
-    beta, cov, w, dof = robust_fit(X.T[None], y[None], c=4.685)
+    beta, cov, w = robust_fit(X.T[None], y[None], c=4.685)
+    dof = satterthwaite_dof(w, X.T[None])
     ref = sm.RLM(y, X, M=sm.robust.norms.TukeyBiweight(c=4.685)).fit(conv="coefs", tol=1e-10)
     # RLM has no leverage adjustment; with leverages ~k/n the fits agree closely
     assert_allclose(beta[0], ref.params, rtol=2e-3)
@@ -137,7 +138,7 @@ def test_robust_fit_without_outliers_is_close_to_ols():
     rng = np.random.default_rng(8)
     X = np.column_stack([np.sin(np.arange(500) / 20.0), np.ones(500)])
     y = X @ [1.0, 0.0] + rng.standard_normal(500)
-    beta, cov, _, _ = robust_fit(X.T[None], y[None])
+    beta, cov, _ = robust_fit(X.T[None], y[None])
     ols = fit_ols(X, y[:, None])
     assert_allclose(beta[0], ols.beta[0], atol=0.3 * np.sqrt(ols.cov[0, 0, 0]))
 

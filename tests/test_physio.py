@@ -42,7 +42,7 @@ def quiet_config(**workload) -> PhysioConfig:
     """No noise, no artifacts, no bad channels: only the evoked response."""
     base = PhysioConfig()
     noise = base.noise.model_copy(update=dict(
-        cardiac_uM=0.0, respiration_uM=0.0, mayer_uM=0.0, drift_uM=0.0, drift_uM_sd=0.0,
+        cardiac_uM=0.0, respiration_uM=0.0, mayer_uM=0.0, drift_uM=(0.0, 0.0), drift_uM_sd=0.0,
         white_uM=0.0, white_uM_sd=0.0, od_white_sd=0.0, regional_sd_ratio=0.0,
         task_superficial_uM=0.0))
     return base.model_copy(update=dict(

@@ -54,14 +54,14 @@ def _loss(rgb, depth, alpha):
     return (wr * rgb).sum() + 0.1 * (wd * depth).sum() + (wd * alpha).sum()
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_forward_and_backward_match_the_reference(seed):
+@pytest.mark.parametrize(("seed", "mode"), [(0, "classic"), (1, "classic"), (2, "antialiased")])
+def test_forward_and_backward_match_the_reference(seed, mode):
     gm, pose = _random_scene(seed), _pose(seed)
     cam = _camera(pose)
     bg = torch.tensor([0.1, 0.2, 0.3], dtype=torch.float64)
-    out = render(gm, cam, background=bg)
-    ref = render_reference(gm, cam, background=bg)
-    assert out.alpha.max() > 0.9  # the scene is not empty
+    out = render(gm, cam, background=bg, mode=mode)
+    ref = render_reference(gm, cam, background=bg, mode=mode)
+    assert out.alpha.max() > 0.5  # the scene is not empty
     for fast, slow in zip((out.rgb, out.depth, out.alpha), ref):
         np.testing.assert_allclose(fast.detach().numpy(), slow.detach().numpy(), atol=1e-10)
     inputs = [*gm.parameters().values(), pose]
@@ -96,15 +96,18 @@ def _single(mean, sigma, opacity, colour, dtype=torch.float64) -> GaussianMap:
     z=st.floats(1.0, 4.0),
     sigma=st.floats(0.01, 0.08),
     opacity=st.floats(0.05, 0.95),
+    mode=st.sampled_from(["classic", "antialiased"]),
 )
-def test_isotropic_gaussian_on_axis_is_the_analytic_blob(z, sigma, opacity):
-    # on the optical axis the EWA footprint is isotropic with variance (fσ/z)² + 0.3 px²
+def test_isotropic_gaussian_on_axis_is_the_analytic_blob(z, sigma, opacity, mode):
+    # on the optical axis the EWA footprint is isotropic with variance (fσ/z)² + 0.3 px²;
+    # the antialiased mode scales the opacity by det ratio^½ = (fσ/z)² / ((fσ/z)² + 0.3)
     cam = _camera()
-    out = render(_single([0.0, 0.0, z], sigma, opacity, [0.2, 0.6, 1.0]), cam)
+    out = render(_single([0.0, 0.0, z], sigma, opacity, [0.2, 0.6, 1.0]), cam, mode=mode)
     var = (F * sigma / z) ** 2 + 0.3
+    peak = opacity if mode == "classic" else opacity * (var - 0.3) / var
     vv, uu = np.mgrid[0:H, 0:W]
     d2 = (uu - cam.cx) ** 2 + (vv - cam.cy) ** 2
-    expected = np.minimum(0.99, opacity * np.exp(-0.5 * d2 / var))
+    expected = np.minimum(0.99, peak * np.exp(-0.5 * d2 / var))
     radius = math.ceil(3 * math.sqrt(var))
     near = d2 <= radius**2
     shown = expected >= 1 / 255
@@ -168,6 +171,10 @@ def test_empty_view_shows_the_background():
     out = render(gm, _camera(), background=bg)
     np.testing.assert_allclose(out.rgb.numpy(), np.broadcast_to(bg.numpy(), (H, W, 3)))
     assert float(out.alpha.abs().max()) == 0 and not bool(out.visible.any())
+    empty = gm.select(torch.zeros(1, dtype=torch.bool))  # N = 0
+    np.testing.assert_allclose(
+        render(empty, _camera(), background=bg).rgb.numpy()[3, 5], bg.numpy()
+    )
 
 
 def test_long_tile_lists_are_split_into_chunks(monkeypatch):
@@ -186,5 +193,28 @@ def test_sh_dc_round_trip_and_entry_checks():
     np.testing.assert_allclose(rgb_to_sh_dc(torch.tensor(0.5)).item(), 0.0)
     with pytest.raises(ValueError, match=r"world_to_camera must be \(4, 4\), got \(3, 4\)"):
         Camera(fx=1, fy=1, cx=0, cy=0, width=4, height=4, world_to_camera=torch.eye(3, 4))
+    with pytest.raises(ValueError, match="mode must be one of"):
+        render(_single([0, 0, 2.0], 0.1, 0.5, [1, 1, 1]), _camera(), mode="mip")
     with pytest.raises(ValueError, match=r"background must have shape \(3,\)"):
         render(_single([0, 0, 2.0], 0.1, 0.5, [1, 1, 1]), _camera(), background=torch.ones(4))
+
+
+def test_blending_stops_before_transmittance_falls_below_1e_4():
+    # five α = 0.95 Gaussians on the axis: T = 0.05, 2.5e-3, 1.25e-4, then 6.25e-6 < 1e-4,
+    # so the 4th and 5th are never blended (graphdeco's early stop)
+    f64 = torch.float64
+    colours = torch.eye(3, dtype=f64).repeat(2, 1)[:5]  # red, green, blue, red, green
+    gm = GaussianMap.from_points(
+        torch.tensor([[0.0, 0.0, 1.0 + 0.1 * i] for i in range(5)], dtype=f64),
+        colours,
+        scales=0.05,
+        opacity=0.95,
+    )
+    out = render(gm, _camera())
+    centre = out.rgb[17, 19].numpy()
+    np.testing.assert_allclose(centre, [0.95, 0.0475, 0.002375], rtol=1e-12)
+    np.testing.assert_allclose(float(out.alpha[17, 19]), 1 - 1.25e-4, rtol=1e-12)
+    ref_rgb, ref_depth, ref_alpha = render_reference(gm, _camera())
+    np.testing.assert_allclose(out.rgb.numpy(), ref_rgb.detach().numpy(), atol=1e-12)
+    np.testing.assert_allclose(out.depth.numpy(), ref_depth.detach().numpy(), atol=1e-12)
+    np.testing.assert_allclose(out.alpha.numpy(), ref_alpha.detach().numpy(), atol=1e-12)

@@ -8,6 +8,7 @@ them and is what ``analyse-study --config`` and ``nirsflow preprocess
 from __future__ import annotations
 
 from ._base import StrictModel, config_hash, load_toml, validate_config
+from .behaviour import BehaviourConfig
 from .glm import GLMConfig, ROIConfig
 from .preprocess import FilterConfig, MbllConfig, MotionConfig, PreprocessConfig, QualityConfig
 from .stats import StatsConfig
@@ -17,6 +18,7 @@ class AnalysisConfig(StrictModel):
     """The whole analysis configuration."""
 
     preprocess: PreprocessConfig = PreprocessConfig()
+    behaviour: BehaviourConfig = BehaviourConfig()
     glm: GLMConfig = GLMConfig()
     roi: ROIConfig = ROIConfig()
     stats: StatsConfig = StatsConfig()
@@ -24,6 +26,7 @@ class AnalysisConfig(StrictModel):
 
 __all__ = [
     "AnalysisConfig",
+    "BehaviourConfig",
     "FilterConfig",
     "GLMConfig",
     "MbllConfig",

@@ -154,12 +154,11 @@ def whiten_design(X: np.ndarray, f: np.ndarray) -> np.ndarray:
     m, p1 = f.shape
     p = p1 - 1
     xpad = np.hstack([np.repeat(X.T[:, :1], p, axis=1), X.T])  # (k, n + p)
-    windows = np.lib.stride_tricks.sliding_window_view(xpad, p1, axis=1)  # (k, n, p+1): x[t-p+w]
-    frev = f[:, ::-1]  # lag l sits at window position p - l
     out = np.empty((m, k, n))
     for t0 in range(0, n, _BLOCK):
         t1 = min(n, t0 + _BLOCK)
-        out[:, :, t0:t1] = np.tensordot(frev, windows[:, t0:t1], axes=([1], [2]))
+        lagged = np.stack([xpad[:, p - lag + t0 : p - lag + t1] for lag in range(p1)])
+        out[:, :, t0:t1] = (f @ lagged.reshape(p1, -1)).reshape(m, k, t1 - t0)
     return out
 
 

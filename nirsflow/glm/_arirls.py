@@ -14,7 +14,7 @@ Per channel, vectorised across the channels of one design:
       (:func:`._ar.fit_ar_coefficients`); with ``robust_ar=True`` (default)
       the AR model is refitted on w·e, w the bisquare weights of the first
       fit's innovations (:func:`robust_ar_coefficients`, the toolbox's
-      ``robust_ar_fit.m``, Barker et al. 2016): additive motion spikes
+      own ``robust_ar_fit.m``): additive motion spikes
       otherwise bias the AR coefficients towards white noise, the whitened
       residual stays coloured and the robust scale, blind to the spikes,
       underestimates the SE (null false-positive rate ≈ 20 % in our tests);
@@ -45,6 +45,7 @@ from ._ar import (
     batched_wls,
     fit_ar_coefficients,
     predict,
+    weighted_gram,
     whiten_data,
     whiten_design,
     whitening_filters,
@@ -116,13 +117,15 @@ def _robust_sigma(radj: np.ndarray, s: np.ndarray, h: np.ndarray, c: float, k: i
     dphi[outside] = 0.0
     m1 = dphi.mean(axis=1)
     m2 = np.sum((1.0 - h) * phi**2, axis=1) / (n - k)
+    ok = m1 > 0  # m1 <= 0 only when most residuals sit in the bisquare's tail
+    m1 = np.where(ok, m1, 1.0)
     kk = 1.0 + (k / n) * (1.0 - m1) / m1
-    return kk * np.sqrt(m2) * st[:, 0] / m1
+    return np.where(ok, kk * np.sqrt(m2) * st[:, 0] / m1, s)
 
 
 def robust_fit(
     XT: np.ndarray, yw: np.ndarray, *, c: float = 4.685, start: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Tukey-bisquare IRLS per channel (MATLAB ``robustfit`` semantics).
 
     Parameters
@@ -144,8 +147,6 @@ def robust_fit(
         s² (XᵀWX)⁻¹.
     w : ndarray of shape (m, n)
         Final robust weights.
-    dof : ndarray of shape (m,)
-        Satterthwaite degrees of freedom (:func:`satterthwaite_dof`).
     """
     m, k, n = XT.shape
     work = np.empty_like(XT)  # one scratch buffer: fresh (m, k, n) allocations are slow
@@ -176,8 +177,7 @@ def robust_fit(
     s_mad = np.maximum(mad_sigma(radj, k), tiny_s)
     robust_s = _robust_sigma(radj, s_mad, h, c, k)
     s = np.maximum(robust_s, np.sqrt((ols_s**2 * k**2 + robust_s**2 * n) / (k**2 + n)))
-    dof = satterthwaite_dof(w, XT, work=work)
-    return beta, (s**2)[:, None, None] * gram_inv, w, dof
+    return beta, (s**2)[:, None, None] * gram_inv, w
 
 
 def satterthwaite_dof(
@@ -207,17 +207,17 @@ def satterthwaite_dof(
     ndarray of shape (m,)
     """
     m, k, n = XT.shape
-    A = np.multiply(XT, w[:, None, :], out=work)  # Aᵀ per channel, (m, k, n)
-    g_inv = np.linalg.pinv(A @ A.transpose(0, 2, 1), hermitian=True)
-    C = (A * w[:, None, :]) @ A.transpose(0, 2, 1)
+    work = np.empty_like(XT) if work is None else work
+    w2 = w**2
+    g_inv = np.linalg.pinv(weighted_gram(XT, w2, work), hermitian=True)  # (AᵀA)⁻¹
+    C = weighted_gram(XT, w2 * w, work)  # AᵀDA
     rho = np.empty((m, n))
     rows = np.empty((k, n))
-    for i in range(m):  # per channel, so that no second (m, k, n) array is needed
-        np.matmul(g_inv[i], A[i], out=rows)
-        rho[i] = np.einsum("kn,kn->n", rows, A[i])
+    for i in range(m):  # leverages of A: ρ = w² · xᵀ(AᵀA)⁻¹x
+        np.matmul(g_inv[i], XT[i], out=rows)
+        rho[i] = np.einsum("kn,kn->n", rows, XT[i]) * w2[i]
     gc = g_inv @ C
     tr_m2 = np.einsum("mij,mji->m", gc, gc)
-    w2 = w**2
     tr_h2 = w2.sum(1) - 2 * (w * rho).sum(1) + k
     tr_h4 = (w2**2).sum(1) + k + 2 * tr_m2 + 4 * (w2 * rho).sum(1) - 4 * (w2 * w * rho).sum(1) - 4 * (w * rho).sum(1)
     return tr_h2**2 / tr_h4
@@ -281,9 +281,13 @@ def fit_ar_irls(
             f = whitening_filters(coefs)
             XT, yw = whiten_design(X, f), whiten_data(y, f).T
             warm = beta[sel] if n_iter[sel].min() > 0 else None
-            new, cov[sel], _, dof[sel] = robust_fit(XT, yw, c=c, start=warm)
+            new, cov[sel], w = robust_fit(XT, yw, c=c, start=warm)
             change = np.linalg.norm(new - beta[sel], axis=1) / np.linalg.norm(beta[sel], axis=1)
             beta[sel] = new
             n_iter[sel] += 1
-            active[sel] = change > tol
+            active[sel] = (change > tol) & (n_iter[sel] < max_iter)
+            final = ~active[sel]  # the dof is only needed from a channel's last pass
+            if final.any():
+                pick = slice(None) if final.all() else final
+                dof[sel[final]] = satterthwaite_dof(w[pick], XT[pick])
     return SolverResult(beta=beta, cov=cov, dof=dof, ar_order=orders, n_iter=n_iter)

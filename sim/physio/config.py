@@ -76,8 +76,8 @@ class NoiseConfig(StrictModel):
     systemic_hbr_ratio: float = -0.3
     frequency_wander_sd: float = Field(0.03, ge=0.0)
     drift_hz: tuple[float, ...] = (0.002, 0.01)
-    drift_uM: float = Field(0.7, ge=0.0)
-    drift_uM_sd: float = Field(0.1, ge=0.0)
+    drift_uM: tuple[float, ...] = (0.7, 0.1)  # one amplitude per drift_hz (see docs)
+    drift_uM_sd: float = Field(0.1, ge=0.0)  # relative SD of each channel's drift amplitude
     drift_shared: float = Field(0.7, ge=0.0, le=1.0)  # share of drift variance common to all
     white_uM: float = Field(0.4, ge=0.0)
     white_uM_sd: float = Field(0.18, ge=0.0)

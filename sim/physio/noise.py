@@ -67,7 +67,7 @@ def drift(
 
     Parameters
     ----------
-    amplitude : ndarray of shape (n_signals,)
+    amplitude : ndarray of shape (n_signals, n_freqs)
         Amplitude of each sinusoid in each signal.
 
     Returns
@@ -76,7 +76,7 @@ def drift(
     """
     t = np.arange(n_times) / sfreq
     out = np.zeros((n_signals, n_times))
-    for f in freqs_hz:
+    for k, f in enumerate(freqs_hz):
         phase = rng.uniform(0, 2 * np.pi, (n_signals, 1))
-        out += np.sin(2 * np.pi * f * t[np.newaxis, :] + phase)
-    return amplitude[:, np.newaxis] * out
+        out += amplitude[:, k : k + 1] * np.sin(2 * np.pi * f * t[np.newaxis, :] + phase)
+    return out

@@ -218,13 +218,16 @@ def simulate_session(
     cerebral = np.where(short, 0.0, nz.cerebral_mayer_share * nz.mayer_uM)
     hbo += cerebral[:, None] * osc["mayer"][None, :]
     hbr += nz.systemic_hbr_ratio * cerebral[:, None] * osc["mayer"][None, :]
-    drift_amp = np.abs(rng.normal(nz.drift_uM, nz.drift_uM_sd, n_pairs))
-    ones = np.ones(1)
+    if len(nz.drift_uM) != len(nz.drift_hz):
+        raise ValueError("physio.noise.drift_uM needs one amplitude per drift_hz")
+    rel = np.abs(rng.normal(1.0, nz.drift_uM_sd, n_pairs))[:, None]  # per-channel scale
+    amp = np.asarray(nz.drift_uM, float)[None, :]
     for target, scale in ((hbo, 1.0), (hbr, 0.5)):
-        shared = drift(rng, 1, n_times, sfreq, freqs_hz=nz.drift_hz, amplitude=ones)
-        own = drift(rng, n_pairs, n_times, sfreq, freqs_hz=nz.drift_hz, amplitude=np.ones(n_pairs))
-        mix = np.sqrt(nz.drift_shared) * shared + np.sqrt(1.0 - nz.drift_shared) * own
-        target += scale * drift_amp[:, None] * mix
+        shared = drift(rng, 1, n_times, sfreq, freqs_hz=nz.drift_hz, amplitude=amp)
+        own = drift(rng, n_pairs, n_times, sfreq, freqs_hz=nz.drift_hz,
+                    amplitude=np.repeat(amp, n_pairs, axis=0))
+        target += scale * rel * (np.sqrt(nz.drift_shared) * shared
+                                 + np.sqrt(1.0 - nz.drift_shared) * own)
     white_sd = np.abs(rng.normal(nz.white_uM, nz.white_uM_sd, n_pairs))
     hbo += white_sd[:, None] * rng.standard_normal((n_pairs, n_times))
     hbr += white_sd[:, None] / 2 * rng.standard_normal((n_pairs, n_times))

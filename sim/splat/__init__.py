@@ -23,7 +23,7 @@ from .mapping import (
     optimise_map,
     prune,
 )
-from .render import RenderOutput, render
+from .render import RasterizeMode, RenderOutput, render
 from .tracking import TrackResult, constant_velocity_prior, se3_exp, track_frame
 from .wireframe import GOLDEN_YELLOW, draw_box_wireframe, render_exocentric_frame
 
@@ -50,6 +50,7 @@ __all__ = [
     "median_depth",
     "optimise_map",
     "prune",
+    "RasterizeMode",
     "RenderOutput",
     "render",
     "TrackResult",

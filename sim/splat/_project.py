@@ -45,6 +45,9 @@ class Projection:
         Integer screen radius ceil(3·√λmax), px; 0 where culled.
     visible : Tensor of shape (N,)
         bool, not culled.
+    compensations : Tensor of shape (N,)
+        √(det Σ'₀ / det Σ'), Σ'₀ before the low-pass term: the opacity factor of
+        the "antialiased" mode (Mip-Splatting, Yu et al. CVPR 2024; gsplat).
     """
 
     means2d: Tensor  # (N, 2)
@@ -52,6 +55,7 @@ class Projection:
     depths: Tensor  # (N,)
     radii: Tensor  # (N,)
     visible: Tensor  # (N,)
+    compensations: Tensor  # (N,)
 
 
 def project_gaussians(means: Tensor, covs: Tensor, camera: Camera) -> Projection:
@@ -102,6 +106,8 @@ def project_gaussians(means: Tensor, covs: Tensor, camera: Camera) -> Projection
     det_ok = det > 0
     det_safe = torch.where(det_ok, det, torch.ones_like(det))
     conics = torch.stack([c / det_safe, -b / det_safe, a / det_safe], dim=-1)
+    det_0 = cov2d[:, 0, 0] * cov2d[:, 1, 1] - b * b
+    compensations = torch.sqrt((det_0 / det_safe).clamp_min(0.0) + 1e-30)
 
     u = camera.fx * x / z_safe + camera.cx
     v = camera.fy * y / z_safe + camera.cy
@@ -119,4 +125,11 @@ def project_gaussians(means: Tensor, covs: Tensor, camera: Camera) -> Projection
         )
         visible = in_front & det_ok & (radii > 0) & on_screen
         radii = torch.where(visible, radii, torch.zeros_like(radii))
-    return Projection(means2d=means2d, conics=conics, depths=z, radii=radii, visible=visible)
+    return Projection(
+        means2d=means2d,
+        conics=conics,
+        depths=z,
+        radii=radii,
+        visible=visible,
+        compensations=compensations,
+    )

@@ -13,10 +13,12 @@ written as batched torch operations so that autograd gives the backward pass:
        skip αᵢ < 1/255;  stop before the Gaussian that takes T below 1e-4
        C = Σᵢ cᵢ αᵢ Tᵢ,  Tᵢ = Πⱼ<ᵢ (1 − αⱼ)
 
-   The sequential loop is replaced by its closed form: per tile, log Tᵢ is an
-   exclusive cumulative sum of log(1 − α) along the depth-sorted list, and the
-   early stop is the mask log Tᵢ₊₁ ≥ log 1e-4 (T only decreases, so the mask
-   keeps exactly the Gaussians the loop would have blended).
+   The sequential loop is replaced by its closed form: per tile, Tᵢ₊₁ is the
+   cumulative product of (1 − α) along the depth-sorted list, Tᵢ = Tᵢ₊₁/(1 − αᵢ)
+   (α ≤ 0.99), and the early stop is the mask Tᵢ₊₁ ≥ 1e-4 (T only decreases,
+   so the mask keeps exactly the Gaussians the loop would have blended). One
+   batched product then sums αᵢTᵢ·(colour, depth, 1), the last giving the
+   accumulated alpha 1 − T_final.
 
 Depth is rendered as Σᵢ zᵢ αᵢ Tᵢ (MonoGS; divide by the accumulated alpha for
 the mean surface depth) and alpha as 1 − T_final.
@@ -28,6 +30,7 @@ import math
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor
 
 from ._project import Projection
@@ -109,14 +112,17 @@ def _chunks(counts: Tensor) -> list[Tensor]:
     """Non-empty tiles grouped, by increasing count, into batches of ≲ _CHUNK_ELEMENTS.
 
     A batch of T tiles whose largest list has K entries costs T·K·256 elements;
-    sorting by count keeps the padding of the shorter lists small.
+    sorting by count, and starting a new batch when K grows past 1.25 × the
+    batch's shortest list, keeps the padding small.
     """
     tiles = torch.nonzero(counts).flatten()
     tiles = tiles[torch.argsort(counts[tiles], stable=True)]
     sizes = counts[tiles].tolist()
     out, start = [], 0
     for i, k in enumerate(sizes):
-        if i > start and (i + 1 - start) * k * TILE * TILE > _CHUNK_ELEMENTS:
+        too_big = (i + 1 - start) * k * TILE * TILE > _CHUNK_ELEMENTS
+        too_padded = k > 1.25 * sizes[start] + 8
+        if i > start and (too_big or too_padded):
             out.append(tiles[start:i])
             start = i
     if sizes:
@@ -163,7 +169,6 @@ def composite_tiles(
     log_opac = torch.log(opacities)  # (N,)
     # per Gaussian: colour, depth and 1, blended together (Σ αᵢTᵢ = 1 − T_final)
     blend = torch.cat([colours, proj.depths[:, None], torch.ones_like(proj.depths)[:, None]], 1)
-    log_t_min = math.log(T_MIN)
     done_tiles, parts = [], []
     for tiles in _chunks(counts):
         k = int(counts[tiles[-1]])
@@ -175,13 +180,11 @@ def composite_tiles(
         coef = _power_coefficients(proj.means2d[gid] - origin[:, None, :], proj.conics[gid])
         coef[..., 0] = coef[..., 0] + log_opac[gid]  # log(o·exp(power))
         coef = torch.where(valid[..., None], coef, _PAD_COEF.to(dtype))  # (T, K, 6)
-        alpha = torch.clamp(torch.exp(coef @ basis), max=ALPHA_MAX)  # (T, K, P)
-        alpha = torch.where(alpha < ALPHA_MIN, 0.0, alpha)
-        log_1m = torch.log1p(-alpha)
-        log_t_incl = torch.cumsum(log_1m, dim=1)  # log T after each Gaussian
-        weight = torch.where(
-            log_t_incl >= log_t_min, alpha * torch.exp(log_t_incl - log_1m), 0.0
-        )  # αᵢ·Tᵢ, (T, K, P)
+        # α = min(0.99, o·exp(power)), and 0 below 1/255
+        alpha = torch.clamp(F.threshold(torch.exp(coef @ basis), ALPHA_MIN, 0.0), max=ALPHA_MAX)
+        one_minus = 1.0 - alpha  # (T, K, P), ≥ 0.01
+        t_after = torch.cumprod(one_minus, dim=1)  # T after each Gaussian
+        weight = torch.where(t_after >= T_MIN, alpha * (t_after / one_minus), 0.0)  # αᵢ·Tᵢ
         parts.append(torch.einsum("tkp,tkc->tpc", weight, blend[gid]))  # (T, P, 5)
         done_tiles.append(tiles)
     acc = torch.zeros(n_tiles, TILE * TILE, 5, dtype=dtype)

@@ -30,9 +30,16 @@ def _pinhole(p: Tensor, camera: Camera) -> Tensor:
 
 
 def render_reference(
-    gmap: GaussianMap, camera: Camera, *, background: Tensor | None = None
+    gmap: GaussianMap,
+    camera: Camera,
+    *,
+    background: Tensor | None = None,
+    mode: str = "classic",
 ) -> tuple[Tensor, Tensor, Tensor]:
-    """Render like :func:`sim.splat.render`; returns (rgb (H,W,3), depth (H,W), alpha (H,W))."""
+    """Render like :func:`sim.splat.render` (same ``mode`` values).
+
+    Returns rgb (H, W, 3), depth (H, W), alpha (H, W).
+    """
     dtype = gmap.means.dtype
     bg = torch.zeros(3, dtype=dtype) if background is None else background.to(dtype)
     h, w = camera.height, camera.width
@@ -60,9 +67,10 @@ def render_reference(
             [(p[0] / pz).clamp(-lim[0], lim[0]) * pz, (p[1] / pz).clamp(-lim[1], lim[1]) * pz, pz]
         )
         jac = torch.autograd.functional.jacobian(
-            lambda q: _pinhole(q, camera), p_clamped, create_graph=True
+            lambda q: _pinhole(q, camera), p_clamped, create_graph=torch.is_grad_enabled()
         )  # (2, 3)
-        cov2d = jac @ rot_cam @ sigma @ rot_cam.T @ jac.T + 0.3 * torch.eye(2, dtype=dtype)
+        cov2d_0 = jac @ rot_cam @ sigma @ rot_cam.T @ jac.T
+        cov2d = cov2d_0 + 0.3 * torch.eye(2, dtype=dtype)
         det = torch.linalg.det(cov2d)
         if det.detach() <= 0:
             continue
@@ -71,9 +79,10 @@ def render_reference(
         lam = float(mid.detach()) + math.sqrt(max(0.1, float((mid * mid - det).detach())))
         radius = math.ceil(3.0 * math.sqrt(lam))
         colour = sh_to_colour(gmap.sh[i : i + 1], (gmap.means[i] - centre)[None])[0]
-        splats.append(
-            (float(pz.detach()), _pinhole(p, camera), conic, radius, colour, gmap.opacities[i], pz)
-        )
+        opacity = gmap.opacities[i]
+        if mode == "antialiased":
+            opacity = opacity * torch.sqrt(torch.linalg.det(cov2d_0) / det)
+        splats.append((float(pz.detach()), _pinhole(p, camera), conic, radius, colour, opacity, pz))
     splats.sort(key=lambda s: s[0])
 
     rgb = torch.zeros(h, w, 3, dtype=dtype)

@@ -12,6 +12,7 @@ Gaussian parameter and the camera pose.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, assert_never, get_args
 
 import torch
 from torch import Tensor
@@ -22,7 +23,9 @@ from ._project import project_gaussians
 from ._raster import composite_tiles, intersect_tiles
 from ._sh import sh_to_colour
 
-__all__ = ["RenderOutput", "render"]
+__all__ = ["RasterizeMode", "RenderOutput", "render", "blend_opacities"]
+
+RasterizeMode = Literal["classic", "antialiased"]
 
 
 @dataclass(frozen=True)
@@ -50,7 +53,29 @@ class RenderOutput:
     radii: Tensor  # (N,)
 
 
-def render(gmap: GaussianMap, camera: Camera, *, background: Tensor | None = None) -> RenderOutput:
+def blend_opacities(opacities: Tensor, compensations: Tensor, mode: RasterizeMode) -> Tensor:
+    """Opacity used in compositing, shape (N,).
+
+    ``"classic"``: α = sigmoid(o) (3DGS). ``"antialiased"``: α·√(det Σ'₀ / det Σ'),
+    which keeps a Gaussian's screen-space energy when the 0.3 px² low-pass widens
+    it (Mip-Splatting; gsplat's ``rasterize_mode="antialiased"``).
+    """
+    match mode:
+        case "classic":
+            return opacities
+        case "antialiased":
+            return opacities * compensations
+        case _:
+            assert_never(mode)
+
+
+def render(
+    gmap: GaussianMap,
+    camera: Camera,
+    *,
+    background: Tensor | None = None,
+    mode: RasterizeMode = "classic",
+) -> RenderOutput:
     """Render ``gmap`` seen by ``camera``.
 
     Parameters
@@ -61,6 +86,8 @@ def render(gmap: GaussianMap, camera: Camera, *, background: Tensor | None = Non
         Pinhole camera (OpenCV axes), W × H pixels.
     background : Tensor of shape (3,), optional
         RGB behind the scene; default black.
+    mode : {"classic", "antialiased"}, default="classic"
+        See :func:`blend_opacities`.
 
     Returns
     -------
@@ -70,6 +97,8 @@ def render(gmap: GaussianMap, camera: Camera, *, background: Tensor | None = Non
     bg = torch.zeros(3, dtype=dtype) if background is None else background.to(dtype)
     if bg.shape != (3,):
         raise ValueError(f"background must have shape (3,), got {tuple(bg.shape)}")
+    if mode not in get_args(RasterizeMode):
+        raise ValueError(f"mode must be one of {get_args(RasterizeMode)}, got {mode!r}")
     w, h = camera.width, camera.height
 
     covs = gmap.covariances()  # (N, 3, 3)
@@ -77,7 +106,8 @@ def render(gmap: GaussianMap, camera: Camera, *, background: Tensor | None = Non
     dirs = gmap.means - camera.centre.to(dtype)  # (N, 3)
     colours = sh_to_colour(gmap.sh, dirs)  # (N, 3)
     isect = intersect_tiles(proj, width=w, height=h)
+    opacities = blend_opacities(gmap.opacities, proj.compensations, mode)  # (N,)
     rgb, depth, alpha = composite_tiles(
-        isect, proj, colours, gmap.opacities, width=w, height=h, background=bg
+        isect, proj, colours, opacities, width=w, height=h, background=bg
     )
     return RenderOutput(rgb=rgb, depth=depth, alpha=alpha, visible=proj.visible, radii=proj.radii)

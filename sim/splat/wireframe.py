@@ -17,7 +17,7 @@ import torch
 from ._camera import Camera
 from ._gaussians import GaussianMap
 from ._project import NEAR_PLANE
-from .render import render
+from .render import RasterizeMode, render
 
 __all__ = ["GOLDEN_YELLOW", "BOX_EDGES", "draw_box_wireframe", "render_exocentric_frame"]
 
@@ -88,10 +88,15 @@ def render_exocentric_frame(
     box_corners_world: np.ndarray,
     *,
     background: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    mode: RasterizeMode = "classic",
 ) -> np.ndarray:
-    """The exocentric frame: render, then the golden-yellow box; uint8 RGB of shape (H, W, 3)."""
+    """The exocentric frame: render, then the golden-yellow box; uint8 RGB of shape (H, W, 3).
+
+    ``background`` is the RGB behind the map in [0, 1]; ``mode`` as in :func:`render`.
+    """
+    bg = torch.tensor(background, dtype=gmap.means.dtype)
     with torch.no_grad():
-        out = render(gmap, camera, background=torch.tensor(background, dtype=gmap.means.dtype))
+        out = render(gmap, camera, background=bg, mode=mode)
     rgb = out.rgb.clamp(0.0, 1.0).numpy()
     framed = draw_box_wireframe(rgb, box_corners_world, camera)
     return np.rint(framed * 255.0).astype(np.uint8)
