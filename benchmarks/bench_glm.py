@@ -4,7 +4,8 @@ A 40-minute session at 10 Hz: 48 long and 8 short source-detector pairs
 (hbo + hbr: 112 channels), 12 conditions x 4 blocks of 20 s, AR(2) noise, a
 superficial component shared with the short channels, motion spikes. All
 solvers get the same design (conditions, linear drift, constant, mean short
-hbo and hbr); MNE-NIRS runs in the same process.
+hbo and hbr); MNE-NIRS runs in the same process. Wall and CPU time of this process are
+printed for each; on a shared machine the CPU-time ratio is the steadier one.
 
 Run: ``.venv/bin/python benchmarks/bench_glm.py [--minutes 40] [--repeat 1]``
 """
@@ -83,20 +84,22 @@ def main() -> None:
           f"{X.shape[1]} regressors ({k} conditions)")
 
     def best(fn):
-        times = []
+        """Best of --repeat runs: (wall s, CPU s of this process, result)."""
+        walls, cpus = [], []
         for _ in range(args.repeat):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             out = fn()
-            times.append(time.perf_counter() - t0)
-        return min(times), out
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
+        return min(walls), min(cpus), out
 
-    t_mols, ref_ols = best(lambda: run_glm(raw, design, noise_model="ols"))
-    t_mar5, ref_ar5 = best(lambda: run_glm(raw, design, noise_model="ar5"))
-    t_ols, ols = best(lambda: fit_ols(X, Y))
-    t_ar5, ar5 = best(lambda: fit_ar(X, Y, pmax=5, order=5))
-    t_arp, _ = best(lambda: fit_ar(X, Y, pmax=int(round(4 * fs))))
-    t_irls, irls = best(lambda: fit_ar_irls(X, Y, pmax=int(round(4 * fs))))
-    t_full, _ = best(lambda: fit_glm(raw, events, GLMConfig()))
+    t_mols, c_mols, ref_ols = best(lambda: run_glm(raw, design, noise_model="ols"))
+    t_mar5, c_mar5, ref_ar5 = best(lambda: run_glm(raw, design, noise_model="ar5"))
+    t_ols, c_ols, ols = best(lambda: fit_ols(X, Y))
+    t_ar5, c_ar5, ar5 = best(lambda: fit_ar(X, Y, pmax=5, order=5))
+    t_arp, c_arp, _ = best(lambda: fit_ar(X, Y, pmax=int(round(4 * fs))))
+    t_irls, c_irls, irls = best(lambda: fit_ar_irls(X, Y, pmax=int(round(4 * fs))))
+    t_full, c_full, _ = best(lambda: fit_glm(raw, events, GLMConfig()))
 
     def theta(res):
         return np.array([res.data[name].theta[:, 0] for name in raw.ch_names])
@@ -106,14 +109,20 @@ def main() -> None:
 
     d_ols = np.abs(ols.beta - theta(ref_ols)).max() / np.abs(theta(ref_ols)).max()
     d_ar5 = (np.abs(ar5.beta - theta(ref_ar5)) / se(ref_ar5)).max()
-    print(f"{'solver':34s} {'time (s)':>9s} {'ratio':>8s}")
-    print(f"{'mne-nirs run_glm ols':34s} {t_mols:9.3f}")
-    print(f"{'mne-nirs run_glm ar5':34s} {t_mar5:9.3f}")
-    print(f"{'nirsflow OLS':34s} {t_ols:9.3f} {t_mols / t_ols:7.1f}x  (vs mne-nirs ols; goal >= 20x)")
-    print(f"{'nirsflow AR(5)':34s} {t_ar5:9.3f} {t_mar5 / t_ar5:7.1f}x  (vs mne-nirs ar5)")
-    print(f"{'nirsflow AR(p), BIC p <= 4 fs':34s} {t_arp:9.3f} {t_mar5 / t_arp:7.1f}x  (vs mne-nirs ar5)")
-    print(f"{'nirsflow AR-IRLS, Pmax = 4 fs':34s} {t_irls:9.3f} {t_mar5 / t_irls:7.1f}x  (vs mne-nirs ar5; goal >= 5x)")
-    print(f"{'nirsflow fit_glm (design+nearest)':34s} {t_full:9.3f}")
+    rows = [
+        ("mne-nirs run_glm ols", t_mols, c_mols, None, ""),
+        ("mne-nirs run_glm ar5", t_mar5, c_mar5, None, ""),
+        ("nirsflow OLS", t_ols, c_ols, (t_mols, c_mols), "vs mne-nirs ols; goal >= 20x"),
+        ("nirsflow AR(5)", t_ar5, c_ar5, (t_mar5, c_mar5), "vs mne-nirs ar5"),
+        ("nirsflow AR(p), BIC p <= 4 fs", t_arp, c_arp, (t_mar5, c_mar5), "vs mne-nirs ar5"),
+        ("nirsflow AR-IRLS, Pmax = 4 fs", t_irls, c_irls, (t_mar5, c_mar5),
+         "vs mne-nirs ar5; goal >= 5x"),
+        ("nirsflow fit_glm (design+nearest)", t_full, c_full, (t_mar5, c_mar5), "vs mne-nirs ar5"),
+    ]
+    print(f"{'solver':34s} {'wall s':>8s} {'CPU s':>8s} {'wall ratio':>11s} {'CPU ratio':>10s}")
+    for name, wall, cpu, ref, note in rows:
+        ratio = f"{ref[0] / wall:10.1f}x {ref[1] / cpu:9.1f}x  ({note})" if ref else ""
+        print(f"{name:34s} {wall:8.3f} {cpu:8.3f} {ratio}")
     print(f"largest beta difference, OLS vs mne-nirs ols: {d_ols:.2e} (relative to max |beta|)")
     print(f"largest beta difference, AR(5) vs mne-nirs ar5: {d_ar5:.3f} SE "
           "(Yule-Walker + k-means binned AR vs our LS AR; start-up of the whitening)")

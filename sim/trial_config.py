@@ -34,7 +34,10 @@ class TrialConfig(StrictModel):
     facility_seed : int or None, default=None
         Seed of the facility's layout; None: the study seed (one facility per
         study, the same for every trial).
-    vehicle : VehicleConfig
+    vehicle : VehicleConfig, default=VehicleConfig(thrust_scale=1.7)
+        The trial's vehicle: thrusters scaled to a T200 at 16 V (≈51 N), which
+        gives the ~1 m/s top surge speed of the paper's Table I (at the
+        identification's 1.0 the top speed is 0.74 m/s).
     haptics : HapticConfig
     operator : OperatorConfig
     link : LinkConfig
@@ -46,7 +49,7 @@ class TrialConfig(StrictModel):
         Rate of state, command and haptics messages, and of haptic queries (paper IV-B).
     davs_hz : int, default=10
         Rate of the viewpoint (paper III-A).
-    timeout_s : float, default=300.0
+    timeout_s : float, default=600.0
         The trial ends here if the target was not reached (flagged, ``timeout`` sync).
     near_miss_m : float, default=0.1
         Clearance below which a contact-free moment counts as a near miss, m.
@@ -56,14 +59,14 @@ class TrialConfig(StrictModel):
 
     facility: str | FacilityConfig = "default"
     facility_seed: int | None = None
-    vehicle: VehicleConfig = Field(default_factory=VehicleConfig)
+    vehicle: VehicleConfig = Field(default_factory=lambda: VehicleConfig(thrust_scale=1.7))
     haptics: HapticConfig = Field(default_factory=HapticConfig)
     operator: OperatorConfig = Field(default_factory=OperatorConfig)
     link: LinkConfig = Field(default_factory=LinkConfig)
     physics_hz: int = Field(360, ge=200)
     log_hz: int = Field(90, gt=0)
     davs_hz: int = Field(10, gt=0)
-    timeout_s: float = Field(300.0, gt=0)
+    timeout_s: float = Field(600.0, gt=0)
     near_miss_m: float = Field(0.1, ge=0)
     flush_interval_s: float = Field(1.0, gt=0)
 

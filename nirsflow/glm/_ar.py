@@ -223,9 +223,11 @@ def fit_ar(
     beta = np.empty((m, k))
     cov = np.empty((m, k, k))
     chunk = max(1, int(CHUNK_BYTES // (n * k * 8)))
+    by_order = np.argsort(orders, kind="stable")  # chunks of similar AR order
     for start in range(0, m, chunk):
-        sel = slice(start, start + chunk)
-        XT, yw = whiten_design(X, f[sel]), whiten_data(Y[:, sel], f[sel]).T
+        sel = by_order[start : start + chunk]
+        fc = f[sel, : orders[sel].max() + 1]
+        XT, yw = whiten_design(X, fc), whiten_data(Y[:, sel], fc).T
         beta[sel], gram_inv = batched_wls(XT, yw)
         r = yw - predict(XT, beta[sel])
         sigma2 = np.einsum("mn,mn->m", r, r) / (n - k)

@@ -270,16 +270,17 @@ def fit_ar_irls(
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
+        resid = Y[:, idx] - X @ beta[idx].T
+        if robust_ar:
+            coefs, orders[idx] = robust_ar_coefficients(resid, pmax=pmax, c=c)
+        else:
+            coefs, orders[idx] = fit_ar_coefficients(resid, pmax=pmax)
+        by_order = np.argsort(orders[idx], kind="stable")  # chunks of similar AR order
         for start in range(0, idx.size, chunk):
-            sel = idx[start : start + chunk]
-            y = Y[:, sel]
-            resid = y - X @ beta[sel].T
-            if robust_ar:
-                coefs, orders[sel] = robust_ar_coefficients(resid, pmax=pmax, c=c)
-            else:
-                coefs, orders[sel] = fit_ar_coefficients(resid, pmax=pmax)
-            f = whitening_filters(coefs)
-            XT, yw = whiten_design(X, f), whiten_data(y, f).T
+            loc = by_order[start : start + chunk]
+            sel = idx[loc]
+            f = whitening_filters(coefs[loc, : orders[sel].max()])
+            XT, yw = whiten_design(X, f), whiten_data(Y[:, sel], f).T
             warm = beta[sel] if n_iter[sel].min() > 0 else None
             new, cov[sel], w = robust_fit(XT, yw, c=c, start=warm)
             change = np.linalg.norm(new - beta[sel], axis=1) / np.linalg.norm(beta[sel], axis=1)

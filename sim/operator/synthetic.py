@@ -349,7 +349,7 @@ class SyntheticOperator:
 
         # speed from perceived risk; the binding limit is kept for diagnostics
         limits = {
-            "cruise": self._cruise * max(math.cos(heading_err), 0.0) ** 2,
+            "cruise": self._cruise * max(math.cos(heading_err), 0.0),
             "front": risk_limited_speed(
                 front_m, latency_s=self.latency_s, stop_margin_m=self.cfg.stop_margin_m
             ),

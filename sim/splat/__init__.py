@@ -24,6 +24,7 @@ from .mapping import (
     prune,
 )
 from .render import RasterizeMode, RenderOutput, render
+from .slam import SlamState, slam_step, start_slam
 from .tracking import TrackResult, constant_velocity_prior, se3_exp, track_frame
 from .wireframe import GOLDEN_YELLOW, draw_box_wireframe, render_exocentric_frame
 
@@ -53,6 +54,9 @@ __all__ = [
     "RasterizeMode",
     "RenderOutput",
     "render",
+    "SlamState",
+    "slam_step",
+    "start_slam",
     "TrackResult",
     "constant_velocity_prior",
     "se3_exp",

@@ -70,7 +70,7 @@ class Camera:
     @staticmethod
     def pinhole(width: int, height: int, *, hfov_deg: float) -> dict[str, float]:
         """fx, fy, cx, cy of a square-pixel camera with horizontal field of view ``hfov_deg``."""
-        f = 0.5 * width / np.tan(np.radians(hfov_deg) / 2)
+        f = float(0.5 * width / np.tan(np.radians(hfov_deg) / 2))
         return {"fx": f, "fy": f, "cx": (width - 1) / 2, "cy": (height - 1) / 2}
 
     @classmethod

@@ -166,7 +166,7 @@ def composite_tiles(
     counts = torch.bincount(isect.tile_ids, minlength=n_tiles)  # (tiles,)
     offsets = torch.cumsum(counts, 0) - counts
     basis = _local_basis(dtype)  # (6, P)
-    log_opac = torch.log(opacities)  # (N,)
+    log_opac = torch.log(opacities.clamp_min(1e-30))  # (N,); finite gradients at α → 0
     # per Gaussian: colour, depth and 1, blended together (Σ αᵢTᵢ = 1 − T_final)
     blend = torch.cat([colours, proj.depths[:, None], torch.ones_like(proj.depths)[:, None]], 1)
     done_tiles, parts = [], []
