@@ -7,7 +7,7 @@ solvers get the same design (conditions, linear drift, constant, mean short
 hbo and hbr); MNE-NIRS runs in the same process. Wall and CPU time of this process are
 printed for each; on a shared machine the CPU-time ratio is the steadier one.
 
-Run: ``.venv/bin/python benchmarks/bench_glm.py [--minutes 40] [--repeat 1]``
+Run: ``.venv/bin/python benchmarks/bench_glm.py [--minutes 40] [--repeat 1] [--blas-threads 1]``
 """
 
 from __future__ import annotations
@@ -63,7 +63,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=40.0)
     parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument(
+        "--blas-threads", type=int, default=None,
+        help="limit BLAS threads for both libraries (default: leave them as configured)",
+    )
     args = parser.parse_args()
+    if args.blas_threads is not None:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(args.blas_threads)
     warnings.filterwarnings("ignore")
     from mne_nirs.statistics import run_glm
 
@@ -81,7 +89,7 @@ def main() -> None:
     X, Y = design.to_numpy(), data.T
     k = len(events["trial_type"].unique())
     print(f"{Y.shape[1]} channels x {Y.shape[0]} samples ({args.minutes:g} min at {fs:g} Hz), "
-          f"{X.shape[1]} regressors ({k} conditions)")
+          f"{X.shape[1]} regressors ({k} conditions); BLAS threads: {args.blas_threads or 'default'}")
 
     def best(fn):
         """Best of --repeat runs: (wall s, CPU s of this process, result)."""

@@ -160,7 +160,7 @@ def test_view_rays_fill_the_field_of_view():
 def test_margins_from_rays_in_a_corridor():
     # vehicle centred in a 1.2 m wide, 1.0 m high corridor, wall 3 m ahead
     c = Corridor(w=0.6, h=0.5, length=3.0, back=-2.0)
-    dirs = view_rays(PerceptionConfig(hfov_deg=360, vfov_deg=180, rays_h=16, rays_v=5))
+    dirs = view_rays(PerceptionConfig(hfov_deg=360, vfov_deg=180, rays_h=64, rays_v=5))
     r = c.raycast(np.zeros((len(dirs), 3)), dirs, 10.0)
     m = margins_from_hits(r[:, None] * dirs, HALF)
     assert_allclose(
@@ -326,3 +326,26 @@ def test_chase_camera_sits_at_the_paper_radius_and_reports_occlusion():
     pos2, _, cost2 = cam.update([1.0, 3.0, 0.5], 0.0)
     assert_allclose(pos2 - before, 0.3 * np.array([0, 1.0, 0]), atol=1e-9)
     assert cost2["smoothness"] == pytest.approx(0.09 / 1.7**2)
+
+
+def test_stick_map_matches_the_simulated_vehicle():
+    # the operator's trained map against the vehicle itself, run to steady state in open water
+    from sim.operator import learn_stick_map
+    from sim.vehicle import Vehicle, VehicleConfig
+
+    vehicle = Vehicle(None, VehicleConfig(thrust_scale=1.7))
+    stick = learn_stick_map(vehicle)
+    for axis, body in ((0, 0), (1, 1), (3, 5)):  # surge, sway, yaw
+        cmd = np.zeros(4)
+        cmd[axis] = 0.5
+        vehicle.reset(np.zeros(3), 0.0)
+        vehicle.step(cmd, 360 * 12)
+        steady = vehicle.state().body_velocity[body]
+        assert_allclose(np.interp(0.5, stick.commands, stick.speeds[axis]), steady, rtol=0.02)
+    assert_allclose(stick.command_for(stick.speeds[:, 20]), stick.commands[20], atol=1e-12)
+
+
+def test_centerline_points_at_matches_point_at():
+    line = Centerline([[0, 0, 0], [3, 0, 0], [3, 4, 0]])
+    s = np.array([-1.0, 0.0, 2.5, 3.0, 5.0, 9.0])
+    assert_allclose(line.points_at(s), [line.point_at(v) for v in s])

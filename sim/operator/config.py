@@ -212,6 +212,6 @@ class OperatorConfig(StrictModel):
     align_speed_m_s: float = Field(0.4, ge=0.0)
     haptic_gain: float = Field(1.5, ge=0.0)
     prediction: float = Field(0.5, ge=0.0, le=1.0)
-    move_and_wait_delay_s: float = Field(0.9, gt=0.0)
+    move_and_wait_delay_s: float = Field(1.1, gt=0.0)
     move_and_wait_margin_m: float = Field(0.2, ge=0.0)
     settle_s: float = Field(0.3, ge=0.0)

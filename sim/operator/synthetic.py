@@ -186,7 +186,7 @@ class SyntheticOperator:
         self._hand = FirstOrderLag(config.neuromuscular_tau_s, 4)
         self._mw = MoveAndWait(
             self.latency_s,
-            min_latency_s=config.move_and_wait_delay_s * skill,
+            min_latency_s=config.move_and_wait_delay_s,
             settle_s=config.settle_s,
             move_s=2.0 * self.latency_s,
         )

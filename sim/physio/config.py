@@ -7,7 +7,7 @@ Concentrations are in micromolar (µM), times in seconds, frequencies in Hz.
 
 from __future__ import annotations
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from nirsflow.config import StrictModel
 
@@ -86,6 +86,12 @@ class NoiseConfig(StrictModel):
     regional_sd_ratio: float = Field(0.5, ge=0.0)
     cerebral_mayer_share: float = Field(0.25, ge=0.0)
     task_superficial_uM: float = Field(0.05, ge=0.0)  # task-locked scalp HbO per unit demand
+
+    @model_validator(mode="after")
+    def _one_amplitude_per_drift(self) -> NoiseConfig:
+        if len(self.drift_uM) != len(self.drift_hz):
+            raise ValueError("drift_uM needs one amplitude per drift_hz")
+        return self
 
 
 class ArtifactConfig(StrictModel):

@@ -192,45 +192,11 @@ def simulate_session(
     hbr = wl.hbr_ratio * evoked
 
     # 3. physiology
-    nz = config.noise
-    freqs = {
-        "cardiac": float(rng.normal(nz.cardiac_hz, nz.cardiac_hz_sd)),
-        "respiration": float(rng.normal(nz.respiration_hz, nz.respiration_hz_sd)),
-        "mayer": float(rng.normal(nz.mayer_hz, nz.mayer_hz_sd)),
-    }
-    osc = {k: wandering_oscillation(rng, n_times, sfreq, f, nz.frequency_wander_sd)
-           for k, f in freqs.items()}
-    cardiac = nz.cardiac_uM * osc["cardiac"]
-    slow_sys = nz.respiration_uM * osc["respiration"] + nz.mayer_uM * osc["mayer"]
-    short_idx = np.flatnonzero(short)
-    regional = band_noise(rng, len(short_idx), n_times, sfreq) * (
-        nz.regional_sd_ratio * slow_sys.std()
-    )
-    nearest = _nearest_short(montage)
-    share = np.where(short, 1.0, rng.uniform(*nz.superficial_share_long, n_pairs))
-    task_scalp = nz.task_superficial_uM * block_regressors(
-        onsets, durations, demands[:, np.newaxis], n_times=n_times, sfreq=sfreq
-    )[0]
-    superficial_slow = slow_sys[np.newaxis, :] + regional[nearest] + task_scalp[np.newaxis, :]
-    hbo += share[:, None] * (cardiac[None, :] + superficial_slow)
-    hbr += share[:, None] * (nz.cardiac_hbr_ratio * cardiac[None, :]
-                             + nz.systemic_hbr_ratio * superficial_slow)
-    cerebral = np.where(short, 0.0, nz.cerebral_mayer_share * nz.mayer_uM)
-    hbo += cerebral[:, None] * osc["mayer"][None, :]
-    hbr += nz.systemic_hbr_ratio * cerebral[:, None] * osc["mayer"][None, :]
-    if len(nz.drift_uM) != len(nz.drift_hz):
-        raise ValueError("physio.noise.drift_uM needs one amplitude per drift_hz")
-    rel = np.abs(rng.normal(1.0, nz.drift_uM_sd, n_pairs))[:, None]  # per-channel scale
-    amp = np.asarray(nz.drift_uM, float)[None, :]
-    for target, scale in ((hbo, 1.0), (hbr, 0.5)):
-        shared = drift(rng, 1, n_times, sfreq, freqs_hz=nz.drift_hz, amplitude=amp)
-        own = drift(rng, n_pairs, n_times, sfreq, freqs_hz=nz.drift_hz,
-                    amplitude=np.repeat(amp, n_pairs, axis=0))
-        target += scale * rel * (np.sqrt(nz.drift_shared) * shared
-                                 + np.sqrt(1.0 - nz.drift_shared) * own)
-    white_sd = np.abs(rng.normal(nz.white_uM, nz.white_uM_sd, n_pairs))
-    hbo += white_sd[:, None] * rng.standard_normal((n_pairs, n_times))
-    hbr += white_sd[:, None] / 2 * rng.standard_normal((n_pairs, n_times))
+    noise_hbo, noise_hbr, freqs = _physiology(rng, montage, config.noise, n_times=n_times,
+                                              sfreq=sfreq, onsets=onsets, durations=durations,
+                                              demands=demands)
+    hbo += noise_hbo
+    hbr += noise_hbr
 
     # 4. optics: inverse MBLL, instrument noise, motion, coupling, intensity
     cp = config.coupling
@@ -266,6 +232,59 @@ def simulate_session(
         "seed": [study_seed, participant_index, PHYSIO_STREAM],
     }
     return Session(raw=raw, events=events, truth=truth, params=params)
+
+
+def _physiology(rng, montage, nz, *, n_times, sfreq, onsets, durations, demands):
+    """Superficial, cerebral systemic, drift and white noise of every pair (µM).
+
+    Returns
+    -------
+    hbo, hbr : ndarray of shape (n_pairs, n_times)
+    freqs : dict of str to float
+        The participant's cardiac, respiration and Mayer frequencies (Hz).
+    """
+    short = montage.short
+    n_pairs = len(short)
+    hbo = np.zeros((n_pairs, n_times))
+    hbr = np.zeros((n_pairs, n_times))
+    freqs = {
+        "cardiac": float(rng.normal(nz.cardiac_hz, nz.cardiac_hz_sd)),
+        "respiration": float(rng.normal(nz.respiration_hz, nz.respiration_hz_sd)),
+        "mayer": float(rng.normal(nz.mayer_hz, nz.mayer_hz_sd)),
+    }
+    osc = {k: wandering_oscillation(rng, n_times, sfreq, f, nz.frequency_wander_sd)
+           for k, f in freqs.items()}
+    cardiac = nz.cardiac_uM * osc["cardiac"]
+    slow_sys = nz.respiration_uM * osc["respiration"] + nz.mayer_uM * osc["mayer"]
+    short_idx = np.flatnonzero(short)
+    regional = band_noise(rng, len(short_idx), n_times, sfreq) * (
+        nz.regional_sd_ratio * slow_sys.std()
+    )
+    nearest = _nearest_short(montage)
+    share = np.where(short, 1.0, rng.uniform(*nz.superficial_share_long, n_pairs))
+    task_scalp = nz.task_superficial_uM * block_regressors(
+        onsets, durations, demands[:, np.newaxis], n_times=n_times, sfreq=sfreq
+    )[0]
+    superficial_slow = slow_sys[np.newaxis, :] + regional[nearest] + task_scalp[np.newaxis, :]
+    hbo += share[:, None] * (cardiac[None, :] + superficial_slow)
+    hbr += share[:, None] * (nz.cardiac_hbr_ratio * cardiac[None, :]
+                             + nz.systemic_hbr_ratio * superficial_slow)
+    cerebral = np.where(short, 0.0, nz.cerebral_mayer_share * nz.mayer_uM)
+    hbo += cerebral[:, None] * osc["mayer"][None, :]
+    hbr += nz.systemic_hbr_ratio * cerebral[:, None] * osc["mayer"][None, :]
+    rel = np.abs(rng.normal(1.0, nz.drift_uM_sd, n_pairs))[:, None]  # per-channel scale
+    amp = np.asarray(nz.drift_uM, float)[None, :]
+    for target, scale in ((hbo, 1.0), (hbr, 0.5)):
+        shared = drift(rng, 1, n_times, sfreq, freqs_hz=nz.drift_hz, amplitude=amp)
+        own = drift(rng, n_pairs, n_times, sfreq, freqs_hz=nz.drift_hz,
+                    amplitude=np.repeat(amp, n_pairs, axis=0))
+        target += scale * rel * (np.sqrt(nz.drift_shared) * shared
+                                 + np.sqrt(1.0 - nz.drift_shared) * own)
+    white_sd = np.abs(rng.normal(nz.white_uM, nz.white_uM_sd, n_pairs))
+    hbo += white_sd[:, None] * rng.standard_normal((n_pairs, n_times))
+    hbr += white_sd[:, None] / 2 * rng.standard_normal((n_pairs, n_times))
+
+    return hbo, hbr, freqs
 
 
 def _nearest_short(montage: Montage) -> np.ndarray:
