@@ -47,3 +47,13 @@ def test_bad_config_is_one_line_naming_the_file(tmp_path, text, expected):
 def test_missing_config_file(tmp_path):
     with pytest.raises(UserError, match="config file not found"):
         load_toml(tmp_path / "nope.toml", PreprocessConfig)
+
+
+def test_configuration_reference_page_is_current():
+    import runpy
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    render = runpy.run_path(str(root / "scripts" / "dump_config_defaults.py"))["render"]
+    page = (root / "docs" / "configuration.md").read_text(encoding="utf-8")
+    assert page == render(), "docs/configuration.md is stale: run scripts/dump_config_defaults.py"
