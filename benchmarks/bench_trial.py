@@ -5,7 +5,8 @@
 Runs one trial without image rendering on one core (BLAS/OpenMP threads set
 to 1) and prints:
 
-- the real-time factor (simulated seconds per wall second; goal ≥ 20×) and
+- the real-time factor (simulated seconds per wall second; goal ≥ 20×), the
+  same on the process's CPU time (steadier on a shared machine), and
   where the wall time goes (physics, haptic queries, operator, logging);
 - the haptic query time per 90 Hz tick against the reference library on the
   same sample points: trimesh's ``closest_point`` on the facility mesh (the
@@ -59,13 +60,15 @@ def bench_trial(modality: str, delay: float, facility: str, seed: int) -> None:
 
     spec = TrialSpec("01", 1, 1, modality, delay, seed)
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         summary = run_trial(spec, config=TrialConfig(facility=facility), out=Path(tmp) / "b.mcap")
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     rtf = summary.duration_s / wall
     print(f"trial: {modality}, delay {delay:g} s, facility {facility}, seed {seed}")
     print(f"  {summary.one_line()}")
     print(f"  simulated {summary.duration_s:.1f} s in {wall:.2f} s wall: real-time factor {rtf:.1f}x (goal 20x)")
+    print(f"  CPU time {cpu:.2f} s: real-time factor on CPU time {summary.duration_s / cpu:.1f}x "
+          "(the one to read on a shared machine)")
     for label, sec in sorted(acc.items(), key=lambda kv: -kv[1]):
         print(
             f"    {label:32s} {sec:6.2f} s  {100 * sec / wall:5.1f} %  "

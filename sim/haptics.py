@@ -152,7 +152,7 @@ def haptic_intensity(clearance, config: HapticConfig) -> np.ndarray:
     """
     d = np.asarray(clearance, float)
     c = config
-    ratio = np.clip((c.d_thresh - d) / (c.d_thresh - c.d_min), 0.0, 1.0)
+    ratio = np.minimum(np.maximum((c.d_thresh - d) / (c.d_thresh - c.d_min), 0.0), 1.0)
     inside = (d < c.d_thresh) & (d >= c.d_min)
     out = np.where(inside, c.i_max * ratio**c.gamma, 0.0)
     if c.below_min == "saturate":

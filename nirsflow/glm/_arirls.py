@@ -123,6 +123,21 @@ def _robust_sigma(radj: np.ndarray, s: np.ndarray, h: np.ndarray, c: float, k: i
     return np.where(ok, kk * np.sqrt(m2) * st[:, 0] / m1, s)
 
 
+def _wls_step(
+    XT: np.ndarray, yw: np.ndarray, w: np.ndarray, work: np.ndarray, channels: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted LS of the listed channels only: β (len, k) and (XᵀWX)⁻¹ (len, k, k)."""
+    k = XT.shape[1]
+    gram = np.empty((channels.size, k, k))
+    rhs = np.empty((channels.size, k))
+    for j, ch in enumerate(channels):
+        np.multiply(XT[ch], w[ch], out=work[ch])
+        np.matmul(work[ch], XT[ch].T, out=gram[j])
+        np.matmul(work[ch], yw[ch], out=rhs[j])
+    gram_inv = np.linalg.inv(gram)
+    return (gram_inv @ rhs[..., None])[..., 0], gram_inv
+
+
 def robust_fit(
     XT: np.ndarray, yw: np.ndarray, *, c: float = 4.685, start: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -157,21 +172,25 @@ def robust_fit(
     r = yw - predict(XT, beta)
     ols_s = np.sqrt(np.einsum("mn,mn->m", r, r) / (n - k))
     if start is not None:
-        beta = start
+        beta = np.array(start, dtype=float)
         r = yw - predict(XT, beta)
     tiny_s = 1e-6 * yw.std(axis=1)
     tiny_s = np.where(tiny_s > 0, tiny_s, 1.0)
     w = np.ones((m, n))
+    active = np.arange(m)  # each channel stops at its own convergence, as robustfit per channel
     for _ in range(_INNER_MAX):
-        radj = r * adj
-        s = np.maximum(mad_sigma(radj, k), tiny_s)
+        radj = r[active] * adj[active]
+        s = np.maximum(mad_sigma(radj, k), tiny_s[active])
         radj /= (c * s)[:, None]
-        w = tukey_bisquare(radj)
-        new, gram_inv = batched_wls(XT, yw, w, work)
-        done = np.abs(new - beta) <= _INNER_TOL * np.maximum(np.abs(new), np.abs(beta))
-        beta = new
-        r = yw - predict(XT, beta)
-        if done.all():
+        w[active] = tukey_bisquare(radj)
+        new, gram_inv[active] = _wls_step(XT, yw, w, work, active)
+        old = beta[active]
+        done = np.all(np.abs(new - old) <= _INNER_TOL * np.maximum(np.abs(new), np.abs(old)), axis=1)
+        beta[active] = new
+        for j, ch in enumerate(active):
+            r[ch] = yw[ch] - new[j] @ XT[ch]
+        active = active[~done]
+        if active.size == 0:
             break
     radj = r * adj
     s_mad = np.maximum(mad_sigma(radj, k), tiny_s)

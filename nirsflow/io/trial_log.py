@@ -61,8 +61,31 @@ _NS = 1_000_000_000
 
 # --- encoding helpers -------------------------------------------------------------------
 
+# One encoder for every message: ``json.dumps`` with these options builds a new one per call.
+_ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+_REPR = float.__repr__  # what the encoder writes for a finite float
+_ISFINITE = math.isfinite
+_VEC_FORMAT = {keys: "{" + ",".join(f'"{k}":%r' for k in keys) + "}" for keys in ("xyz", "xyzw")}
+
+
 def _stamp(t_ns: int) -> dict[str, int]:
     return {"sec": t_ns // _NS, "nsec": t_ns % _NS}
+
+
+def _stamp_json(t_ns: int) -> str:
+    """``_ENCODE(_stamp(t_ns))``, written directly."""
+    return f'{{"sec":{t_ns // _NS},"nsec":{t_ns % _NS}}}'
+
+
+def _vec_json(v, keys: str = "xyz") -> str:  # keys: a key of _VEC_FORMAT
+    """``_ENCODE(_vec(v, keys))``, written directly (the same bytes; the same errors)."""
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (len(keys),):
+        raise ValueError(f"expected {len(keys)} values for {{{','.join(keys)}}}, got {a.shape}")
+    xs = a.tolist()
+    if not all(map(_ISFINITE, xs)):
+        return _ENCODE(dict(zip(keys, xs, strict=True)))  # raises as json.dumps does
+    return _VEC_FORMAT[keys] % tuple(xs)  # %r of a float is its repr
 
 
 def _vec(v, keys: str = "xyz") -> dict[str, float]:
@@ -184,7 +207,12 @@ class TrialLogWriter:
     def _emit(self, topic: str, t_ns: int, message: dict) -> None:
         if self._closed:
             raise ValueError("write to a closed TrialLogWriter")
-        data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+        self._emit_data(topic, t_ns, _ENCODE(message).encode())
+
+    def _emit_data(self, topic: str, t_ns: int, data: bytes) -> None:
+        """Write one message already encoded as JSON bytes."""
+        if self._closed:
+            raise ValueError("write to a closed TrialLogWriter")
         cid = self._channel(topic)
         self._sequence[topic] += 1
         self._mcap.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns,
@@ -212,16 +240,24 @@ class TrialLogWriter:
     def state(self, t_ns: int, *, position, orientation, linear_velocity, angular_velocity,
               in_collision: bool, min_clearance: float) -> None:
         """Vehicle state (m, xyzw, m/s, rad/s); also ``/rov/pose`` and ``/tf`` world→base_link."""
+        # 90 Hz × three messages: written as JSON text directly, each vector once; the
+        # bytes are what ``_ENCODE`` makes of the message dicts (key order included).
         t = self._time(t_ns)
-        pos, quat = _vec(position), _vec(orientation, "xyzw")
-        self._emit("/rov/state", t, {
-            "timestamp": _stamp(t), "frame_id": "world", "position": pos, "orientation": quat,
-            "linear_velocity": _vec(linear_velocity), "angular_velocity": _vec(angular_velocity),
-            "in_collision": bool(in_collision), "min_clearance": _clearance(min_clearance),
-        })
-        self._emit("/rov/pose", t, {"timestamp": _stamp(t), "frame_id": "world",
-                                    "pose": {"position": pos, "orientation": quat}})
-        self._transform(t, "base_link", position, orientation)
+        pos, quat = _vec_json(position), _vec_json(orientation, "xyzw")
+        lin, ang = _vec_json(linear_velocity), _vec_json(angular_velocity)
+        clear = _clearance(min_clearance)
+        stamp = _stamp_json(t)
+        self._emit_data("/rov/state", t, (
+            f'{{"timestamp":{stamp},"frame_id":"world","position":{pos},"orientation":{quat},'
+            f'"linear_velocity":{lin},"angular_velocity":{ang},'
+            f'"in_collision":{"true" if in_collision else "false"},'
+            f'"min_clearance":{"null" if clear is None else _REPR(clear)}}}').encode())
+        self._emit_data("/rov/pose", t, (
+            f'{{"timestamp":{stamp},"frame_id":"world",'
+            f'"pose":{{"position":{pos},"orientation":{quat}}}}}').encode())
+        self._emit_data("/tf", t, (
+            f'{{"timestamp":{stamp},"parent_frame_id":"world","child_frame_id":"base_link",'
+            f'"translation":{pos},"rotation":{quat}}}').encode())
 
     def command(self, t_ns: int, *, issued: Mapping[str, float],
                 applied: Mapping[str, float]) -> None:

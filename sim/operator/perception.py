@@ -199,6 +199,6 @@ def clearance_from_intensity(
     ndarray of shape (N,)
         Clearance per actuator, m (inf where silent).
     """
-    rel = np.clip(np.asarray(intensity, dtype=float) / i_max, 0.0, 1.0)
+    rel = np.minimum(np.maximum(np.asarray(intensity, dtype=float) / i_max, 0.0), 1.0)
     d = d_thresh - (d_thresh - d_min) * rel ** (1.0 / gamma)
     return np.where(rel > 0.0, d, np.inf)

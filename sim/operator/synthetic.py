@@ -338,7 +338,7 @@ class SyntheticOperator:
             clearance = clearance_from_intensity(
                 felt, i_max=h.i_max, d_thresh=h.d_thresh, d_min=h.d_min, gamma=h.gamma
             )
-            urgency = np.clip(felt / h.i_max, 0.0, 1.0)  # (N,)
+            urgency = np.minimum(np.maximum(felt / h.i_max, 0.0), 1.0)  # (N,); = np.clip
             gain = self.cfg.haptic_gain * wc / self.cfg.crossover_max_rad_s
             push = -(urgency[:, None] * h.directions).sum(axis=0) * gain
             v_body[1:] += push[1:]
@@ -375,8 +375,8 @@ class SyntheticOperator:
         cmd = self.stick.command_for(np.array([speed + surge_fb, v_body[1], v_body[2], yaw_rate]))
         if phase == "wait":  # hands off surge and sway; heading and depth are still held
             cmd[[0, 1]] = 0.0
-        cmd = np.clip(cmd, -1.0, 1.0)
+        cmd = np.minimum(np.maximum(cmd, -1.0), 1.0)  # = np.clip, faster
         hand = self._hand.step(cmd, dt)
         # signal-dependent motor noise (Harris & Wolpert 1998): SD grows with the deflection
         sd = self.cfg.motor_noise_floor + self.cfg.motor_noise_cv * np.abs(hand)
-        return np.clip(hand + sd * motor, -1.0, 1.0)
+        return np.minimum(np.maximum(hand + sd * motor, -1.0), 1.0)

@@ -54,7 +54,7 @@ def mixing_matrix(alloc: np.ndarray, f_max: float) -> np.ndarray:
 
 def thrust(inputs: np.ndarray, coeffs, scale: float = 1.0) -> np.ndarray:
     """T200 thrust (N) for normalised inputs V ∈ [−1, 1] (von Benzon eq. 18), any shape."""
-    v = np.clip(inputs, -1.0, 1.0)
+    v = np.minimum(np.maximum(inputs, -1.0), 1.0)  # = np.clip, without its wrappers
     v2 = v * v
     c9, c7, c5, c3, c1 = coeffs
     return scale * v * (c1 + v2 * (c3 + v2 * (c5 + v2 * (c7 + v2 * c9))))

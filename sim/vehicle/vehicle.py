@@ -155,7 +155,7 @@ class Vehicle:
         return inputs_for_thrust(self._pilot_thrust(command), self._inverse)
 
     def _pilot_thrust(self, command) -> np.ndarray:
-        cmd = np.clip(np.asarray(command, float), -1.0, 1.0)
+        cmd = np.minimum(np.maximum(np.asarray(command, float), -1.0), 1.0)  # = np.clip, faster
         f = self._mix @ cmd
         peak = np.abs(f).max()
         return f * (self._f_max / peak) if peak > self._f_max else f

@@ -21,13 +21,14 @@ from nirsflow.io._atomic import atomic_path
 from .config import FacilityConfig
 from .layout import _HEADINGS, obstacles, plan_sections, structure
 from .primitives import (
+    FacingSet,
     Primitive,
     PrimitiveArrays,
     aabb_distance,
     closest_point,
+    facing_distance,
     ray_hits,
     signed_distance,
-    signed_distance_facing,
 )
 from .route import Route
 
@@ -36,6 +37,8 @@ logger = logging.getLogger(__name__)
 _GROUP_CELL = 2.0  # m: queries spread wider than this are split into cells of this size
 _CACHE_PAD = 0.15  # m: margin of the cached broad-phase box (temporal coherence at 90 Hz)
 _CACHE_SIZE = 4  # broad-phase lists kept
+_PRUNE_MARGIN = 1e-6  # m: slack of the per-query AABB cut in distance_facing
+_SUBSETS_KEPT = 64  # prepared narrowed lists kept per broad-phase list
 _COLOURS = {
     "wall": (120, 124, 128, 255), "floor": (90, 92, 96, 255), "roof": (90, 92, 96, 255),
     "floor_fill": (105, 108, 112, 255), "ceiling_fill": (105, 108, 112, 255),
@@ -68,6 +71,7 @@ class Facility:
         self._arrays = PrimitiveArrays.from_primitives(primitives)
         self._all = np.arange(len(primitives))
         self._cache: list[tuple[np.ndarray, np.ndarray, np.ndarray, float]] = []
+        self._facing: dict[int, tuple] = {}  # id(candidate list) → prepared
 
     @property
     def bounds(self) -> np.ndarray:
@@ -194,7 +198,28 @@ class Facility:
         if np.any(hi - lo > _GROUP_CELL):
             raise ValueError("distance_facing takes a cluster of points (a vehicle's hull)")
         cand = self._candidates(lo, hi, reach)
-        d = signed_distance_facing(pts, nrm, float(cos_half_angle), self._arrays, cand)
+        prepared = self._facing.get(id(cand))
+        if prepared is None or prepared[0] is not cand:  # a list is prepared once, while cached
+            arr = self._arrays
+            prepared = (cand, arr.aabb_min[cand], arr.aabb_max[cand], {})
+            live = {id(e[2]) for e in self._cache}
+            self._facing = {k: v for k, v in self._facing.items() if k in live}
+            self._facing[id(cand)] = prepared
+        # narrow the list to the solids whose AABB lies within reach of these points: the
+        # others are farther than reach from every point (a solid lies inside its AABB), so
+        # they cannot change min(d, reach); the margin covers rounding
+        _, amin, amax, subsets = prepared
+        gap = np.maximum(np.maximum(amin - hi, lo - amax), 0.0)
+        keep = (gap * gap).sum(axis=1) <= (reach + _PRUNE_MARGIN) ** 2
+        key = keep.tobytes()
+        fs = subsets.get(key)
+        if fs is None:
+            if len(subsets) >= _SUBSETS_KEPT:
+                subsets.clear()
+            fs = subsets[key] = FacingSet.of(self._arrays, cand[keep])
+        if fs.n == 0:
+            return np.full(len(pts), float(reach))
+        d = facing_distance(pts, nrm, float(cos_half_angle), fs)
         return np.minimum(d.min(axis=1), reach)
 
     def raycast(self, origins, directions, max_dist: float = 20.0) -> np.ndarray:

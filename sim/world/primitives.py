@@ -164,40 +164,80 @@ def signed_distance_facing(points: np.ndarray, normals: np.ndarray, cos_lim: flo
     ndarray of shape (M, K)
         m.
     """
-    out = np.empty((len(points), len(idx)))
-    kind = arr.fast_kind[idx]
+    return facing_distance(points, normals, cos_lim, FacingSet.of(arr, idx))
+
+
+@dataclass(frozen=True)
+class FacingSet:
+    """Per-candidate-list constants of :func:`facing_distance`, gathered once.
+
+    A broad-phase list serves many 90 Hz queries (:mod:`sim.world.facility`
+    caches it), so the gathers by index and the kind masks are done once per
+    list instead of once per query. Shapes: K candidates, Kb boxes, Kc
+    cylinders, Kr rotated; row vectors are (1, K·).
+    """
+
+    n: int
+    boxes: np.ndarray  # (Kb,) columns of the boxes
+    box_c: tuple  # 3 × (1, Kb) centre components
+    box_h: tuple  # 3 × (1, Kb) half sizes
+    cyls: np.ndarray  # (Kc,)
+    cyl_c: tuple  # 3 × (1, Kc)
+    cyl_axis: tuple  # (axis == 0, axis == 1), each (1, Kc) bool
+    cyl_r: np.ndarray  # (Kc,) radius
+    cyl_h: np.ndarray  # (Kc,) half length
+    rest: np.ndarray  # (Kr,) columns of the rotated solids
+    rest_idx: np.ndarray  # (Kr,) their primitive indices
+    arr: PrimitiveArrays
+
+    @classmethod
+    def of(cls, arr: PrimitiveArrays, idx: np.ndarray) -> FacingSet:
+        kind = arr.fast_kind[idx]
+        boxes = np.nonzero(kind == 0)[0]
+        cyls = np.nonzero(kind == 1)[0]
+        rest = np.nonzero(kind == 2)[0]
+        bsub, csub = idx[boxes], idx[cyls]
+        bc, bh, cc = arr.center[bsub], arr.size[bsub], arr.center[csub]
+        axis = arr.axis[csub][None]
+        return cls(len(idx), boxes, tuple(bc[None, :, i] for i in range(3)),
+                   tuple(bh[None, :, i] for i in range(3)), cyls,
+                   tuple(cc[None, :, i] for i in range(3)), (axis == 0, axis == 1),
+                   arr.size[csub, 0], arr.size[csub, 2], rest, idx[rest], arr)
+
+
+def facing_distance(points: np.ndarray, normals: np.ndarray, cos_lim: float,
+                    fs: FacingSet) -> np.ndarray:
+    """:func:`signed_distance_facing` on a prepared :class:`FacingSet`; shape (M, K), m."""
+    out = np.empty((len(points), fs.n))
     nx, ny, nz = (normals[:, i : i + 1] for i in range(3))
-    boxes = np.nonzero(kind == 0)[0]
-    if boxes.size:
-        sub = idx[boxes]
-        h = arr.size[sub]
-        comps = _components(points, arr, sub)
-        q = [np.abs(d) - h[None, :, i] for i, d in enumerate(comps)]
+    px, py, pz = (points[:, i : i + 1] for i in range(3))
+    if fs.boxes.size:
+        cx, cy, cz = fs.box_c
+        comps = (px - cx, py - cy, pz - cz)
+        q = [np.abs(d) - h for d, h in zip(comps, fs.box_h, strict=True)]
         # o: vector from the box's closest point to p
         o = [np.copysign(np.maximum(qi, 0.0), d) for qi, d in zip(q, comps, strict=True)]
         outside = np.sqrt(o[0] ** 2 + o[1] ** 2 + o[2] ** 2)
         sdf = outside + np.minimum(np.maximum(np.maximum(q[0], q[1]), q[2]), 0.0)
         facing = -(nx * o[0] + ny * o[1] + nz * o[2]) >= cos_lim * outside
-        out[:, boxes] = np.where(facing | (sdf <= 0.0), sdf, np.inf)
-    cyls = np.nonzero(kind == 1)[0]
-    if cyls.size:
-        sub = idx[cyls]
-        dx, dy, dz = _components(points, arr, sub)
-        axis = arr.axis[sub][None]
-        along = np.where(axis == 0, dx, np.where(axis == 1, dy, dz))
-        n_along = np.where(axis == 0, nx, np.where(axis == 1, ny, nz))
+        out[:, fs.boxes] = np.where(facing | (sdf <= 0.0), sdf, np.inf)
+    if fs.cyls.size:
+        cx, cy, cz = fs.cyl_c
+        dx, dy, dz = px - cx, py - cy, pz - cz
+        a0, a1 = fs.cyl_axis
+        along = np.where(a0, dx, np.where(a1, dy, dz))
+        n_along = np.where(a0, nx, np.where(a1, ny, nz))
         radial = np.sqrt(np.maximum(dx * dx + dy * dy + dz * dz - along * along, 0.0))
-        qr = radial - arr.size[sub, 0]
-        qz = np.abs(along) - arr.size[sub, 2]
+        qr = radial - fs.cyl_r
+        qz = np.abs(along) - fs.cyl_h
         out_r, out_z = np.maximum(qr, 0.0), np.maximum(qz, 0.0)
         outside = np.hypot(out_r, out_z)
         sdf = outside + np.minimum(np.maximum(qr, qz), 0.0)
         n_radial = (nx * dx + ny * dy + nz * dz - n_along * along) / np.maximum(radial, 1e-300)
         facing = -(out_r * n_radial + out_z * np.sign(along) * n_along) >= cos_lim * outside
-        out[:, cyls] = np.where(facing | (sdf <= 0.0), sdf, np.inf)
-    rest = np.nonzero(kind == 2)[0]
-    if rest.size:
-        out[:, rest] = _rotated(points, arr, idx[rest])
+        out[:, fs.cyls] = np.where(facing | (sdf <= 0.0), sdf, np.inf)
+    if fs.rest.size:
+        out[:, fs.rest] = _rotated(points, fs.arr, fs.rest_idx)
     return out
 
 
