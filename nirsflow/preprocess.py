@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import tomllib
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -25,7 +24,7 @@ from pathlib import Path
 import mne
 import pandas as pd
 
-from .config import PreprocessConfig, config_hash, validate_config
+from .config import PreprocessConfig, config_hash, load_analysis_config
 from .errors import UserError
 from .filters import bandpass
 from .io import atomic_dir
@@ -241,21 +240,8 @@ def load_config(path: str | os.PathLike) -> PreprocessConfig:
     UserError
         Missing file, invalid TOML, unknown key or out-of-range value.
     """
-    from .config import AnalysisConfig
+    return load_analysis_config(path, section="preprocess").preprocess
 
-    path = Path(path)
-    if not path.is_file():
-        raise UserError("config file not found", path=path, hint="check the path")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise UserError(f"not valid TOML ({err})", path=path, hint="fix the syntax") from None
-    if _ANALYSIS_SECTIONS.intersection(data):
-        return validate_config(AnalysisConfig, data, source=path).preprocess
-    return validate_config(PreprocessConfig, data, source=path)
-
-
-_ANALYSIS_SECTIONS = {"preprocess", "glm", "roi", "stats"}
 
 #: Files :func:`write_result` writes into the output folder.
 OUTPUT_FILES = ("haemo.snirf", "qc.csv", "channels.tsv", "summary.txt", "summary.json")

@@ -24,7 +24,6 @@ from __future__ import annotations
 import logging
 import os
 import re
-import tomllib
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Literal
@@ -33,6 +32,7 @@ import mne
 import numpy as np
 import pandas as pd
 
+from .config import read_toml
 from .errors import UserError
 
 logger = logging.getLogger(__name__)
@@ -73,12 +73,7 @@ def load_roi_map(
         non-empty list of pair names, a malformed or repeated pair.
     """
     path = Path(path)
-    if not path.is_file():
-        raise UserError("ROI map not found", path=path, hint="check the path")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise UserError(f"not valid TOML ({err})", path=path, hint="fix the syntax") from None
+    data = read_toml(path, what="ROI map")
     rois = data.get("rois")
     if not isinstance(rois, dict) or not rois:
         raise UserError(

@@ -180,13 +180,13 @@ def quick(tmp_path_factory) -> dict:
 @pytest.fixture(scope="module")
 def measures(quick) -> pd.DataFrame:
     return pd.read_csv(quick["results"] / "tables" / "measures.csv", keep_default_na=False,
-                       na_values=[""])
+                       na_values=[""]).fillna({"roi": ""})
 
 
 @pytest.fixture(scope="module")
 def tests_table(quick) -> pd.DataFrame:
     return pd.read_csv(quick["results"] / "tables" / "tests.csv", keep_default_na=False,
-                       na_values=[""])
+                       na_values=[""]).fillna({"roi": "", "a": "", "b": ""})
 
 
 # --------------------------------------------------------------------------- drift
@@ -227,31 +227,36 @@ def _cells(design: dict) -> set[tuple[str, str, float]]:
 
 
 def test_every_cell_of_every_measure_is_present(quick, measures):
+    """Every cell, except completion time and speed where no trial reached its target."""
     design = tomllib.loads(STUDY_TOML.read_text())["study"]
     rois = sorted(tomllib.loads((quick["study"] / "rois.toml").read_text())["rois"])
     assert set(design["modalities"]) == set(MODALITIES)
     cells = _cells(design)
+    trials = pd.read_csv(quick["results"] / "tables" / "trials.csv")
+    assert set(zip(trials.participant, trials.modality, trials.delay, strict=True)) == cells
+    done = trials.groupby(["participant", "modality", "delay"]).complete.any()
+    reached = {k for k, v in done.items() if v}
+    assert len(reached) >= len(cells) // 2  # most trials reach the target
     got = {(m, r): set(zip(g.participant, g.modality, g.delay, strict=True))
            for (m, r), g in measures.groupby(["measure", "roi"])}
-    want = {(m, ""): cells for m in BEHAVIOUR} | {(m, r): cells for m in FNIRS for r in rois}
+    want = ({(m, ""): cells for m in ("collision_rate_pct", "rmse_m")}
+            | {(m, ""): reached for m in ("completion_time_s", "average_speed_m_s")}
+            | {(m, r): cells for m in FNIRS for r in rois})
     assert set(got) == set(want)
     for k, v in want.items():
-        assert got[k] == v, k
+        assert got[k] == v, (k, sorted(v ^ got[k])[:5])
     assert len(measures) == sum(len(v) for v in want.values())  # one value per cell
 
 
 def test_measures_are_plausible(measures):
     timeout = tomllib.loads(STUDY_TOML.read_text())["trial"]["timeout_s"]
+    assert np.isfinite(measures.value).all()
     v = {m: g.value.to_numpy() for m, g in measures.groupby("measure")}
-    for m in ("collision_rate_pct", "rmse_m", "hbo_beta", "hbr_beta"):
-        assert np.isfinite(v[m]).all(), m
     assert ((v["collision_rate_pct"] >= 0) & (v["collision_rate_pct"] <= 100)).all()
     assert (v["rmse_m"] > 0).all()
-    t = v["completion_time_s"][np.isfinite(v["completion_time_s"])]
-    assert len(t) > 0 and ((t > 0) & (t <= timeout)).all()
-    speed = v["average_speed_m_s"]
-    assert (np.isnan(speed) == np.isnan(v["completion_time_s"])).all()
-    assert (speed[np.isfinite(speed)] > 0).all()
+    assert ((v["completion_time_s"] > 0) & (v["completion_time_s"] <= timeout)).all()
+    assert (v["average_speed_m_s"] > 0).all()
+    assert (v["hbo_beta"] != 0).any() and (v["hbr_beta"] != 0).any()
 
 
 def test_p_values_are_probabilities(tests_table):
@@ -269,7 +274,7 @@ def test_p_values_are_probabilities(tests_table):
 def test_layout_of_tests_per_measure_roi_and_delay(measures, tests_table):
     design = tomllib.loads(STUDY_TOML.read_text())["study"]
     outcomes = set(measures.groupby(["measure", "roi"]).groups)
-    t = tests_table.fillna({"roi": "", "a": "", "b": ""})
+    t = tests_table
     assert set(t.groupby(["measure", "roi"]).groups) == outcomes
     for (m, r), g in t.groupby(["measure", "roi"]):
         anova = g[g.delay.isna()]

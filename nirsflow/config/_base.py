@@ -45,16 +45,20 @@ def validate_config(model: type[M], data: dict, *, source: str | os.PathLike | N
         ) from None
 
 
-def load_toml(path: str | os.PathLike, model: type[M]) -> M:
-    """Read a TOML file and validate it against ``model``."""
+def read_toml(path: str | os.PathLike, *, what: str = "config file") -> dict:
+    """Parse a TOML file; a missing file or bad syntax is a one-line :class:`UserError`."""
     path = Path(path)
     if not path.is_file():
-        raise UserError("config file not found", path=path, hint="check the path")
+        raise UserError(f"{what} not found", path=path, hint="check the path")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise UserError(f"not valid TOML ({err})", path=path, hint="fix the syntax") from None
-    return validate_config(model, data, source=path)
+
+
+def load_toml(path: str | os.PathLike, model: type[M]) -> M:
+    """Read a TOML file and validate it against ``model``."""
+    return validate_config(model, read_toml(path), source=path)
 
 
 def config_hash(cfg: BaseModel) -> str:
