@@ -36,6 +36,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..errors import UserError
+from .events import read_events
 
 logger = logging.getLogger(__name__)
 
@@ -110,14 +111,7 @@ class Study:
 def read_study_events(path: str | os.PathLike) -> pd.DataFrame:
     """Read a study's ``events.tsv`` and parse its conditions (see module docstring)."""
     path = Path(path)
-    try:
-        ev = pd.read_csv(path, sep="\t", na_values=["n/a"], keep_default_na=False)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        raise UserError(f"events file is unreadable ({err})", path=path) from None
-    missing = [c for c in ("onset", "duration", "trial_type") if c not in ev.columns]
-    if missing:
-        raise UserError(f"events file lacks column(s) {', '.join(missing)}", path=path,
-                        hint="BIDS events.tsv: onset, duration, trial_type, run")
+    ev = read_events(path)
     ev["trial_type"] = ev["trial_type"].astype(str).str.strip()
     ev = ev[~ev["trial_type"].str.lower().isin(NON_CONDITIONS)].reset_index(drop=True)
     try:
@@ -128,10 +122,6 @@ def read_study_events(path: str | os.PathLike) -> pd.DataFrame:
                              f"{', '.join(MODALITIES)}, or {' or '.join(NON_CONDITIONS)}") from None
     if not parsed:
         raise UserError("events file has no condition trials", path=path)
-    for col in ("onset", "duration"):
-        ev[col] = pd.to_numeric(ev[col], errors="coerce")
-    if ev[["onset", "duration"]].isna().any().any():
-        raise UserError("events file has missing or non-numeric onset/duration", path=path)
     if "run" in ev.columns:
         run = pd.to_numeric(ev["run"], errors="coerce")
         if run.isna().any() or (run != run.round()).any():
