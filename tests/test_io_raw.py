@@ -210,3 +210,19 @@ def test_nans_in_data(real_fnirs, tmp_path):
     with pytest.raises(UserError, match="NaN") as err:
         read_raw(bad)
     assert err.value.path == str(bad)
+
+
+def test_channels_sidecar_marks_bads(real_fnirs, tmp_path):
+    """A BIDS channels.tsv beside the SNIRF file marks its status=bad channels."""
+    import mne
+
+    src = real_fnirs / "snirf" / "snirfsamples_neuro_run01.snirf"
+    link = tmp_path / "sub-01_task-x_nirs.snirf"
+    link.symlink_to(src)
+    names = mne.io.read_raw_snirf(src, verbose="error").ch_names
+    rows = ["name\ttype\tunits\tstatus"] + [
+        f"{n}\tNIRSCWAMPLITUDE\tV\t{'bad' if i in (0, 1) else 'good'}" for i, n in enumerate(names)
+    ]
+    (tmp_path / "sub-01_task-x_channels.tsv").write_text("\n".join(rows) + "\n")
+    assert read_raw(link).info["bads"] == names[:2]
+    assert read_raw(src).info["bads"] == []

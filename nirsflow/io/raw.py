@@ -31,6 +31,7 @@ from pathlib import Path
 
 import mne
 import numpy as np
+import pandas as pd
 
 from ..errors import UserError
 
@@ -97,7 +98,9 @@ def read_raw(path: str | os.PathLike) -> mne.io.BaseRaw:
         The recording, data loaded (``preload=True``), channels as MNE names
         them (``"S1_D1 760"``, ``"S1_D1 hbo"``). Optode positions are in metres.
         Warnings from MNE's readers (2D-only optode positions, an unreadable
-        measurement date) are logged at WARNING level, not raised.
+        measurement date) are logged at WARNING level, not raised. Channels
+        that a BIDS ``channels.tsv`` sidecar marks ``status = bad`` are listed in
+        ``raw.info["bads"]`` (see :func:`channels_sidecar`).
 
     Raises
     ------
@@ -138,11 +141,47 @@ def read_raw(path: str | os.PathLike) -> mne.io.BaseRaw:
     for w in caught:
         logger.warning("%s: %s", target, " ".join(str(w.message).split())[:200])
     _check_recording(raw, target)
+    _apply_channels_sidecar(raw, target)
     logger.info(
         "%s: %d channels, %.1f s at %.3f Hz", target, len(raw.ch_names), raw.times[-1],
         raw.info["sfreq"],
     )
     return raw
+
+
+def channels_sidecar(recording: Path) -> Path | None:
+    """The BIDS ``channels.tsv`` beside a SNIRF file, if there is one.
+
+    BIDS names it after the recording (``sub-01_task-x_nirs.snirf`` →
+    ``sub-01_task-x_channels.tsv``); ``nirsflow preprocess`` writes a plain
+    ``channels.tsv`` beside its ``haemo.snirf``. The first that exists is used.
+    """
+    if recording.suffix != ".snirf":
+        return None
+    stem = recording.stem[: -len("_nirs")] if recording.stem.endswith("_nirs") else recording.stem
+    for candidate in (recording.with_name(f"{stem}_channels.tsv"),
+                      recording.with_name("channels.tsv")):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _apply_channels_sidecar(raw: mne.io.BaseRaw, target: Path) -> None:
+    sidecar = channels_sidecar(target)
+    if sidecar is None:
+        return
+    try:
+        table = pd.read_csv(sidecar, sep="\t", dtype=str, keep_default_na=False)
+    except (OSError, pd.errors.ParserError, UnicodeDecodeError) as err:
+        raise UserError(f"cannot read channels sidecar ({err})", path=sidecar) from None
+    if not {"name", "status"} <= set(table.columns):
+        logger.warning("%s: no name/status columns; ignored", sidecar)
+        return
+    bad = set(table.loc[table["status"].str.strip().str.lower() == "bad", "name"])
+    bads = [ch for ch in raw.ch_names if ch in bad]
+    if bads:
+        raw.info["bads"] = sorted(set(raw.info["bads"]) | set(bads), key=raw.ch_names.index)
+        logger.info("%s: %d channel(s) marked bad by %s", target, len(bads), sidecar.name)
 
 
 def _resolve(path: Path) -> tuple[Path, str]:
