@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import logging
 
+import mne
+import numpy as np
 from mne.io import BaseRaw
 
 from nirsflow.errors import UserError
@@ -114,3 +116,46 @@ def bandpass(
         verbose="error",
     )
     return raw
+
+
+def bandpass_array(
+    x: np.ndarray,
+    sfreq: float,
+    *,
+    l_freq: float | None,
+    h_freq: float | None,
+    l_trans_bandwidth: float = 0.02,
+    h_trans_bandwidth: float = 0.05,
+) -> np.ndarray:
+    """The FIR of :func:`bandpass` applied to the columns of an array.
+
+    Used to pass a GLM's task regressors through the filter that the data went
+    through (a model must be filtered as its data were, or the band-pass biases
+    the betas of slow block responses).
+
+    Parameters
+    ----------
+    x : ndarray of shape (n_times, n_columns)
+    sfreq : float
+        Sampling rate, Hz.
+    l_freq, h_freq : float or None
+        Band edges, Hz (None: that side is not filtered).
+
+    Returns
+    -------
+    ndarray of shape (n_times, n_columns)
+    """
+    return mne.filter.filter_data(
+        np.ascontiguousarray(np.asarray(x, float).T),
+        sfreq,
+        l_freq,
+        h_freq,
+        method="fir",
+        fir_design="firwin",
+        fir_window="hamming",
+        phase="zero",
+        filter_length="auto",
+        l_trans_bandwidth=l_trans_bandwidth if l_freq is not None else "auto",
+        h_trans_bandwidth=h_trans_bandwidth if h_freq is not None else "auto",
+        verbose="error",
+    ).T

@@ -28,9 +28,12 @@ About 6-10 min on the shared 2-core machine (``studies/quick/README.md``).
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import json
 import math
+import os
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -40,7 +43,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-pytestmark = pytest.mark.timeout(1500)
+# one xdist group: with `pytest -n 2 --dist loadgroup` the study runs on one worker only
+pytestmark = [pytest.mark.timeout(1500), pytest.mark.xdist_group("study")]
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY_TOML = ROOT / "studies" / "quick" / "study.toml"
@@ -165,16 +169,38 @@ def _run(cmd: list[str]) -> str:
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory) -> dict:
-    """Simulate and analyse the reduced quick study once for this module."""
-    base = tmp_path_factory.mktemp("quick-study")
-    study, results = base / "study", base / "results"
-    sim_out = _run(_command("run-study") + [
-        str(STUDY_TOML), "--out", str(study), "--workers", str(WORKERS),
-        "--participants", str(PARTICIPANTS), "-q"])
-    ana_out = _run(_command("analyse-study") + [
-        str(study), "--out", str(results), "--workers", str(WORKERS), "-q"])
-    return {"study": study, "results": results, "sim_stdout": sim_out,
-            "analyse_stdout": ana_out}
+    """Simulate and analyse the reduced quick study once per test session.
+
+    Under pytest-xdist, every worker that runs a test of this module would build
+    the module fixture: the first one simulates, in the folder the workers
+    share, under a file lock, and the others wait and reuse it (the pattern of
+    pytest-xdist's docs, "Making session-scoped fixtures execute only once").
+    """
+    shared = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        shared = shared.parent
+    base = shared / "quick-study"
+    done, failed = base / "done.json", shared / "quick-study.failed"
+    with open(shared / "quick-study.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if failed.is_file():  # another worker tried already: fail the same way, at once
+            pytest.fail(failed.read_text(), pytrace=False)
+        if not done.is_file():
+            shutil.rmtree(base, ignore_errors=True)
+            study, results = base / "study", base / "results"
+            try:
+                sim_out = _run(_command("run-study") + [
+                    str(STUDY_TOML), "--out", str(study), "--workers", str(WORKERS),
+                    "--participants", str(PARTICIPANTS), "-q"])
+                ana_out = _run(_command("analyse-study") + [
+                    str(study), "--out", str(results), "--workers", str(WORKERS), "-q"])
+            except AssertionError as err:
+                failed.write_text(str(err))
+                raise
+            done.write_text(json.dumps({"study": str(study), "results": str(results),
+                                        "sim_stdout": sim_out, "analyse_stdout": ana_out}))
+    run = json.loads(done.read_text())
+    return run | {"study": Path(run["study"]), "results": Path(run["results"])}
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,9 @@ nearest short channel. (``nirsflow.glm.fit_glm`` does the same but takes
 ~13 s per session here, too slow for this test's budget.) ROI betas (mean over
 the ROI's kept channels) must correlate with the true ROI HbO amplitude across
 participant × condition at r ≥ 0.8.
+
+``test_nirsflow_pipeline_recovers_true_recruitment`` runs the project's own
+analysis (paper preset) on the same sessions and holds it to the same bound.
 """
 
 from __future__ import annotations
@@ -79,12 +82,20 @@ def roi_betas(session, rois) -> pd.DataFrame:
 
 
 @pytest.fixture(scope="module")
-def recovered():
-    rois = roi_map(make_montage())
-    frames = []
+def sessions():
+    out = []
     for index in range(1, N_PARTICIPANTS + 1):
         trials, duration = session_trials(index)
-        s = simulate_session(trials, duration_s=duration, participant_index=index, study_seed=11)
+        out.append((index, simulate_session(trials, duration_s=duration,
+                                            participant_index=index, study_seed=11)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def recovered(sessions):
+    rois = roi_map(make_montage())
+    frames = []
+    for index, s in sessions:
         truth = s.truth[["roi", "trial_type", "hbo_uM", "recruitment"]]
         frames.append(roi_betas(s, rois).merge(truth, on=["roi", "trial_type"])
                       .assign(participant=index))
@@ -107,3 +118,27 @@ def test_collapse_is_visible_in_the_betas(recovered):
     collapsed = apfc[apfc["recruitment"] < 0.8]["beta"]
     assert len(engaged) and len(collapsed)
     assert engaged.mean() > collapsed.mean()
+
+
+def test_nirsflow_pipeline_recovers_true_recruitment(sessions):
+    """The analysis itself (paper preset: SCI -> wavelet -> 0.04-0.15 Hz FIR -> MBLL ->
+    AR-IRLS GLM with short channels -> SCI-weighted ROI betas) recovers the truth."""
+    from nirsflow.glm import fit_glm
+    from nirsflow.preprocess import preprocess
+    from nirsflow.roi import roi_betas as nirsflow_roi_betas
+
+    rois = roi_map(make_montage())
+    frames = []
+    for index, s in sessions:
+        result = preprocess(s.raw)
+        glm = fit_glm(result.haemo, s.events).to_dataframe()
+        rb = nirsflow_roi_betas(glm, result.qc, rois)
+        rb = rb[rb["chroma"] == "hbo"].rename(columns={"condition": "trial_type"})
+        truth = s.truth[["roi", "trial_type", "hbo_uM"]]
+        frames.append(rb.merge(truth, on=["roi", "trial_type"]).assign(participant=index))
+    got = pd.concat(frames, ignore_index=True)
+    assert len(got) == N_PARTICIPANTS * 12 * 3
+    r_all = np.corrcoef(got["beta"], got["hbo_uM"])[0, 1]
+    assert r_all >= 0.8, f"pooled r = {r_all:.3f}"
+    r = {roi: np.corrcoef(p["beta"], p["hbo_uM"])[0, 1] for roi, p in got.groupby("roi")}
+    assert r["APFC"] >= 0.8, r

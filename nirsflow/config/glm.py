@@ -79,6 +79,13 @@ class GLMConfig(StrictModel):
         the toolbox's ``robust_ar_fit``), so that motion spikes do not bias it.
     bandpass_before_glm : bool, default from preset (True)
         Whether preprocessing band-passes the signal before the GLM.
+    filter_design : bool, default=True
+        Pass the condition regressors through the band-pass that the data went
+        through (read from the recording's ``info["highpass"]`` and
+        ``info["lowpass"]``), so that a filtered signal is fitted by a filtered
+        model. Without it, the paper's 0.04 Hz high-pass removes most of a
+        90–180 s block response from the data but not from the model, and the
+        betas are biased toward zero unevenly across trials.
     """
 
     preset: Literal["paper", "barker2013"] = "paper"
@@ -99,6 +106,7 @@ class GLMConfig(StrictModel):
     max_iter: int = Field(10, ge=1)
     robust_ar: bool = True
     bandpass_before_glm: bool = True
+    filter_design: bool = True
 
     @model_validator(mode="before")
     @classmethod

@@ -18,6 +18,7 @@ import pandas as pd
 
 from ..config import GLMConfig
 from ..errors import UserError
+from ..filters import bandpass_array
 from ._hrf import condition_regressors
 
 logger = logging.getLogger(__name__)
@@ -134,6 +135,34 @@ def drift_regressors(
     return pd.DataFrame(cols, index=pd.Index(frame_times, name="time"))
 
 
+def filter_like_data(cond: pd.DataFrame, info: mne.Info) -> pd.DataFrame:
+    """Condition regressors passed through the band the recording was filtered to.
+
+    The band is MNE's record of it (``info["highpass"]``, ``info["lowpass"]``,
+    set by :meth:`mne.io.Raw.filter`); the FIR is :func:`nirsflow.filters.bandpass_array`,
+    the same design as the preprocessing's band-pass. A recording that was
+    not high-passed (``highpass`` 0) is returned unchanged: then only a low-pass
+    could apply, which hardly changes a hemodynamic regressor.
+    """
+    sfreq = info["sfreq"]
+    l_freq = info["highpass"] or None
+    if l_freq is None:
+        return cond
+    nyquist = sfreq / 2
+    h_freq = info["lowpass"] if info["lowpass"] < 0.95 * nyquist else None
+    # The preprocessing's transition bands (0.02 / 0.05 Hz), narrowed where a band edge
+    # leaves no room for them (MNE records the edges of a filter, not its transitions).
+    l_trans = min(0.02, l_freq)
+    h_trans = None if h_freq is None else min(0.05, nyquist - h_freq)
+    filtered = bandpass_array(
+        cond.to_numpy(float), sfreq, l_freq=l_freq, h_freq=h_freq,
+        l_trans_bandwidth=l_trans, h_trans_bandwidth=h_trans if h_trans else 0.05,
+    )
+    logger.info("design: condition regressors band-passed like the data (%s-%s Hz)",
+                l_freq, h_freq)
+    return pd.DataFrame(filtered, index=cond.index, columns=cond.columns)
+
+
 def make_design_matrix(
     raw_haemo: mne.io.BaseRaw, events: pd.DataFrame | None = None, config: GLMConfig | None = None
 ) -> pd.DataFrame:
@@ -172,6 +201,8 @@ def make_design_matrix(
     empty = [c for c in cond.columns if not np.any(cond[c].to_numpy())]
     if empty:
         raise UserError(f"condition(s) {', '.join(empty)} have no response within the recording")
+    if config.filter_design:
+        cond = filter_like_data(cond, raw_haemo.info)
     drift = drift_regressors(
         frame_times, drift=config.drift, order=config.drift_order, high_pass=config.high_pass
     )
