@@ -44,7 +44,7 @@ import pandas as pd
 import pytest
 
 # one xdist group: with `pytest -n 2 --dist loadgroup` the study runs on one worker only
-pytestmark = [pytest.mark.timeout(1500), pytest.mark.xdist_group("study")]
+pytestmark = [pytest.mark.study, pytest.mark.timeout(1500), pytest.mark.xdist_group("study")]
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY_TOML = ROOT / "studies" / "quick" / "study.toml"
