@@ -102,20 +102,25 @@ def bandpass(
             filter_s,
         )
     raw = raw.copy().load_data()
-    raw.filter(
-        l_freq,
-        h_freq,
-        picks=picks,
+    raw.filter(l_freq, h_freq, picks=picks,
+               **_fir_design(l_freq, h_freq, l_trans_bandwidth, h_trans_bandwidth))
+    return raw
+
+
+def _fir_design(
+    l_freq: float | None, h_freq: float | None, l_trans: float, h_trans: float
+) -> dict:
+    """MNE keyword arguments of the project's FIR (see the module docstring)."""
+    return dict(
         method="fir",
         fir_design="firwin",
         fir_window="hamming",
         phase="zero",
         filter_length="auto",
-        l_trans_bandwidth=l_trans_bandwidth if l_freq is not None else "auto",
-        h_trans_bandwidth=h_trans_bandwidth if h_freq is not None else "auto",
+        l_trans_bandwidth=l_trans if l_freq is not None else "auto",
+        h_trans_bandwidth=h_trans if h_freq is not None else "auto",
         verbose="error",
     )
-    return raw
 
 
 def bandpass_array(
@@ -146,16 +151,6 @@ def bandpass_array(
     ndarray of shape (n_times, n_columns)
     """
     return mne.filter.filter_data(
-        np.ascontiguousarray(np.asarray(x, float).T),
-        sfreq,
-        l_freq,
-        h_freq,
-        method="fir",
-        fir_design="firwin",
-        fir_window="hamming",
-        phase="zero",
-        filter_length="auto",
-        l_trans_bandwidth=l_trans_bandwidth if l_freq is not None else "auto",
-        h_trans_bandwidth=h_trans_bandwidth if h_freq is not None else "auto",
-        verbose="error",
+        np.ascontiguousarray(np.asarray(x, float).T), sfreq, l_freq, h_freq,
+        **_fir_design(l_freq, h_freq, l_trans_bandwidth, h_trans_bandwidth),
     ).T

@@ -87,3 +87,13 @@ def test_bandpass_short_recording_warns(caplog):
     with caplog.at_level(logging.WARNING, logger="nirsflow.filters"):
         bandpass(short)
     assert "shorter than the FIR filter" in caplog.text
+
+
+def test_bandpass_array_is_the_same_filter(filtered):
+    """The array form (used on GLM regressors) applies exactly the Raw form's FIR."""
+    from nirsflow.filters import bandpass_array
+
+    out, _ = filtered
+    raw, _ = _sinusoids_od()
+    got = bandpass_array(raw.get_data().T, SFREQ, l_freq=0.04, h_freq=0.15)
+    assert_allclose(got.T, out.get_data(), rtol=0, atol=1e-12)
