@@ -94,6 +94,8 @@ def bench_haptics(facility: str, seed: int, n: int = 300) -> None:
         VehicleState(0.0, p, np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3), np.zeros(6), False)
         for p in poses
     ]
+    for st in states[:5]:  # load (or compile) the numba kernels first
+        display.query(st)
     t0 = time.perf_counter()
     for st in states:
         display.query(st)

@@ -229,8 +229,28 @@ def sector_layout(half_extents, n_sectors: int, spacing: float):
     return points, normals, directions, tuple(names)
 
 
+def _intensity_list(ds: list[float], c: HapticConfig) -> list[float]:
+    """:func:`haptic_intensity` for γ = 2 on plain floats: the same values, bit for bit.
+
+    (NumPy evaluates ``ratio**2.0`` as ``ratio * ratio``; other exponents go
+    through its own ``pow``, which plain Python does not reproduce.)
+    """
+    span = c.d_thresh - c.d_min
+    below = c.i_max if c.below_min == "saturate" else 0.0
+    out = []
+    for d in ds:
+        if d < c.d_min:
+            out.append(below)
+        elif d < c.d_thresh:
+            r = min(max((c.d_thresh - d) / span, 0.0), 1.0)
+            out.append(c.i_max * (r * r))
+        else:
+            out.append(0.0)
+    return out
+
+
 def _quat_xyzw_to_matrix(q) -> np.ndarray:
-    x, y, z, w = (float(c) for c in q)
+    x, y, z, w = np.asarray(q, float).tolist()
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
@@ -307,4 +327,6 @@ class HapticDisplay:
         """
         rot = _quat_xyzw_to_matrix(vehicle_state.orientation)
         d = self.clearance(vehicle_state.position, rot)
+        if self.config.gamma == 2.0:  # the default: plain floats, ~4× faster on 8 values
+            return d, np.array(_intensity_list(d.tolist(), self.config))
         return d, haptic_intensity(d, self.config)

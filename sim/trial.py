@@ -14,9 +14,10 @@ The loop, on one integer clock of physics ticks (``physics_hz``, default 360):
   delivers (and the haptic cues: through the telemetry delay or not, as
   ``haptics.through_telemetry_delay`` says), issues a command into the
   control link;
-- **viewpoint** at ``davs_hz`` (10 Hz), exocentric only: the placeholder
-  chase camera (:mod:`sim.operator.exo_view`) on the telemetry the operator
-  station has, written to ``/davs/viewpoint``.
+- **viewpoint** at ``davs_hz`` (10 Hz), exocentric only: the DAVS camera
+  (:mod:`sim.operator.davs_view`) on the telemetry the operator station has,
+  written to ``/davs/viewpoint`` (a ``viewpoint_change`` sync when it picks
+  another candidate) and shown to the operator.
 
 The trial ends in the target zone or at the timeout (flagged, ``timeout``
 sync). ``log_time`` = session onset + simulation time, in ns. Seeds:
@@ -50,8 +51,7 @@ from .operator import (
     Telemetry,
     learn_stick_map,
 )
-from .operator.exo_view import ChaseCamera
-from .operator.perception import yaw_of
+from .operator.davs_view import DavsCamera
 from .trial_config import TrialConfig, resolve_facility
 from .trial_metrics import TrialSummary, summarise
 from .vehicle import Vehicle
@@ -106,7 +106,7 @@ class TrialSpec:
 
 
 def _as_axes(cmd: np.ndarray) -> dict[str, float]:
-    return {k: float(v) for k, v in zip(AXES, cmd)}
+    return dict(zip(AXES, np.asarray(cmd, float).reshape(-1).tolist(), strict=True))
 
 
 def _yaw_rate(state) -> float:
@@ -177,7 +177,7 @@ def run_trial(
     )
     haptic_suit = spec.modality == "haptic"
     through = cfg.haptics.through_telemetry_delay
-    camera = ChaseCamera(facility, half) if spec.modality == "exocentric" else None
+    camera = DavsCamera(facility) if spec.modality == "exocentric" else None
 
     control: DelayLine[np.ndarray] = DelayLine(control_s, initial=np.zeros(4))
     telemetry: DelayLine[Telemetry] = DelayLine(telemetry_s)
@@ -275,7 +275,7 @@ def run_trial(
             # --- 90 Hz: log, events, end of trial
             if is_log:
                 felt = cues.receive(t_ns) if haptic_suit else np.zeros(n_act)
-                min_clear = float(np.min(clearance)) if clearance.size else math.inf
+                min_clear = float(clearance.min()) if clearance.size else math.inf
                 writer.state(
                     log_ns, position=position, orientation=orientation,
                     linear_velocity=state.linear_velocity, angular_velocity=state.angular_velocity,
@@ -285,7 +285,7 @@ def run_trial(
                 writer.haptics(log_ns, clearance=clearance, intensity=felt)
                 if contact and not was_contact:
                     writer.sync(log_ns, "collision_onset", f"min_clearance={min_clear:.3f}m")
-                buzzing = bool(np.any(felt > 0))
+                buzzing = bool((felt > 0).any())
                 if buzzing and not was_buzzing:
                     active = ",".join(str(i) for i in np.flatnonzero(felt > 0))
                     writer.sync(log_ns, "haptic_onset", f"actuators={active} {v2h}")
@@ -303,15 +303,17 @@ def run_trial(
                     break
                 if bar is not None and k % P == 0 and k > 0:
                     bar.update(1)
-            # --- 10 Hz: viewpoint placeholder on the telemetry the station has
+            # --- 10 Hz: DAVS viewpoint on the telemetry the station has; the operator watches it
             if camera is not None and k % davs_every == 0:
                 tel = telemetry.receive(t_ns)
                 if tel is not None:
-                    first = camera.position is None
-                    cam_p, cam_q, cost = camera.update(tel.position, yaw_of(tel.orientation))
-                    writer.viewpoint(log_ns, position=cam_p, orientation=cam_q, cost=cost, candidates=1)
-                    if first:
-                        writer.sync(log_ns, "viewpoint_change", "placeholder chase camera")
+                    view = camera.update(tel.position)
+                    writer.viewpoint(log_ns, position=view.position, orientation=view.orientation,
+                                     cost=view.cost, candidates=view.candidates)
+                    if camera.changed:
+                        writer.sync(log_ns, "viewpoint_change", f"candidate={view.index}/{view.candidates}")
+                    operator.see_viewpoint(tel.t_ns, position=view.position, rotation=view.rotation,
+                                           half_angle_deg=camera.fov_half_angle_deg)
             # --- physics up to the next tick that has work, split where the control link delivers
             k_next = min(
                 (k // log_every + 1) * log_every,

@@ -167,3 +167,19 @@ def test_pipe_overhead_left_buzzes_left_and_top():
     set_c, set_i = HapticDisplay(fac, HapticConfig(clearance_mode="set")).query(_state(np.zeros(3), 0.0))
     assert {n for n, i in zip(names, set_i, strict=True) if i > 0} == {"front_left", "left", "rear_left", "top"}
     np.testing.assert_allclose(set_c[[0, 1, 2, 6]], expected, atol=1e-9)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(0.0, 0.3), st.floats(0.05, 1.0), st.floats(0.1, 1.0),
+       st.sampled_from(["saturate", "silence"]),
+       st.lists(st.floats(-0.5, 2.0), min_size=1, max_size=12))
+def test_query_fast_law_is_the_array_law_bit_for_bit(d_min, span, i_max, below, ds):
+    # HapticDisplay.query evaluates the γ = 2 law on plain floats; it must give the
+    # array law's values exactly (and at the hand values of test_law_hand_values)
+    from sim.haptics import _intensity_list
+
+    cfg = HapticConfig(d_min=d_min, d_thresh=d_min + span, gamma=2.0, i_max=i_max, below_min=below)
+    d = np.array(ds + [d_min, d_min + span])
+    np.testing.assert_array_equal(np.array(_intensity_list(d.tolist(), cfg)), haptic_intensity(d, cfg))
+    hand = HapticConfig(i_max=1.0, d_thresh=0.8, d_min=0.05, gamma=2.0)
+    assert _intensity_list([0.425, 0.2, 0.8, 0.02], hand) == pytest.approx([0.25, 0.64, 0.0, 1.0])

@@ -253,6 +253,9 @@ def _fly(modality, delay, seed=0, walls=0.6, t_end=40.0):
         intensity[2:4] = rel
         down.send(t_ns, Telemetry(t_ns, pos.copy(), np.array(q), vel.copy(), 0.0, gap <= 0, intensity))
         tel = down.receive(t_ns)
+        if modality == "exocentric" and tel is not None and k % 3 == 0:  # 10 Hz camera, 1 m behind
+            rot = quat_to_matrix(tel.orientation)
+            op.see_viewpoint(tel.t_ns, position=tel.position - rot[:, 0], rotation=rot, half_angle_deg=60.0)
         cmd = op.update(t_ns, tel, None if tel is None else tel.intensity)
         up.send(t_ns, cmd)
         applied = up.receive(t_ns)
@@ -280,52 +283,6 @@ def test_large_delay_slows_the_operator_down():
     t0, _ = _fly("egocentric", 0.0, walls=0.5)
     t1, _ = _fly("egocentric", 1.0, walls=0.5)
     assert t1 > t0 * 1.1
-
-
-# --- placeholder exocentric camera ---------------------------------------------------
-
-
-class _Open:
-    def raycast(self, origins, dirs, max_dist):
-        return np.full(len(origins), np.inf)
-
-
-class _Blocked:
-    def raycast(self, origins, dirs, max_dist):
-        return np.full(len(origins), 0.1)
-
-
-@pytest.mark.parametrize("target", [[1, 2, 3], [0, 0, 5], [0, 0, -5], [-3, 0.1, 0]])
-def test_look_at_points_camera_x_at_the_target(target):
-    from sim.operator.exo_view import look_at_quaternion
-
-    q = look_at_quaternion([0, 0, 0], target)
-    R = quat_to_matrix(q)
-    t = np.asarray(target, float)
-    assert_allclose(R[:, 0], t / np.linalg.norm(t), atol=1e-12)
-    assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
-    assert np.linalg.det(R) == pytest.approx(1.0)
-
-
-def test_chase_camera_sits_at_the_paper_radius_and_reports_occlusion():
-    from sim.operator.exo_view import ChaseCamera
-
-    cam = ChaseCamera(_Open(), HALF)
-    for _ in range(50):  # EMA converges onto the ideal pose
-        pos, q, cost = cam.update([1.0, 2.0, 0.5], 0.0)
-    assert np.linalg.norm(pos - [1.0, 2.0, 0.5]) == pytest.approx(1.7, abs=1e-6)
-    assert pos[0] < 1.0 and pos[2] > 0.5  # behind and above
-    assert cost["occlusion"] == 0.0 and cost["distance"] == pytest.approx(0.0, abs=1e-9)
-    assert cost["total"] == pytest.approx(
-        cost["occlusion"] - 0.3 * cost["entropy"] + 0.8 * cost["smoothness"] + 0.5 * cost["distance"]
-    )
-    _, _, blocked = ChaseCamera(_Blocked(), HALF).update([0, 0, 0], 0.0)
-    assert blocked["occlusion"] == 1.0
-    # EMA: after a jump, the camera covers α_s = 0.3 of the way in one update
-    before = cam.position.copy()
-    pos2, _, cost2 = cam.update([1.0, 3.0, 0.5], 0.0)
-    assert_allclose(pos2 - before, 0.3 * np.array([0, 1.0, 0]), atol=1e-9)
-    assert cost2["smoothness"] == pytest.approx(0.09 / 1.7**2)
 
 
 def test_stick_map_matches_the_simulated_vehicle():

@@ -168,3 +168,84 @@ def test_writer_rejects_bad_input(tmp_path):
             w.sync(-1, "timeout")
     with pytest.raises(ValueError, match="centerline"):
         TrialLogWriter(tmp_path / "y.mcap", trial=TRIAL, route={"centerline": [[0, 0, 0]]})
+
+
+def _library_path(monkeypatch):
+    """Make every TrialLogWriter use mcap's own Writer.add_message."""
+    from nirsflow.io import trial_log
+
+    init = trial_log._MessageAppender.__init__
+
+    def slow_init(self, *a, **k):
+        init(self, *a, **k)
+        self.fast = False
+
+    monkeypatch.setattr(trial_log._MessageAppender, "__init__", slow_init)
+
+
+def test_fast_message_path_writes_the_library_bytes(tmp_path, monkeypatch):
+    fast = tmp_path / "fast.mcap"
+    w, _ = _write(fast, 4.0)
+    assert w._append.fast  # the fast path is in use with this mcap version
+    _library_path(monkeypatch)
+    lib = tmp_path / "lib.mcap"
+    w, _ = _write(lib, 4.0)
+    assert not w._append.fast
+    assert fast.read_bytes() == lib.read_bytes()
+
+
+def test_fast_message_path_across_chunks_and_unordered_times():
+    import io
+
+    from mcap.writer import CompressionType, Writer
+
+    from nirsflow.io.trial_log import _MessageAppender
+
+    rng = np.random.default_rng(3)
+    msgs = [(int(rng.integers(1, 4)), int(rng.integers(0, 10**12)), rng.bytes(int(rng.integers(0, 300))))
+            for _ in range(3000)]
+    out = []
+    for fast in (True, False):
+        buf = io.BytesIO()
+        wr = Writer(buf, chunk_size=20_000, compression=CompressionType.ZSTD)
+        wr.start(profile="", library="test")
+        sid = wr.register_schema("s", "jsonschema", b"{}")
+        for topic in ("/a", "/b", "/c"):
+            wr.register_channel(topic, "json", sid)
+        app = _MessageAppender(wr, 20_000)
+        assert app.fast
+        app.fast = fast
+        for seq, (cid, t, data) in enumerate(msgs):
+            app.add(cid, t, data, seq)
+            if seq % 700 == 0:
+                wr.flush()
+        wr.finish()
+        out.append(buf.getvalue())
+    assert out[0] == out[1]
+
+
+def test_high_rate_messages_are_the_json_encoders_bytes(tmp_path):
+    # the 90 Hz messages are written as text directly: they must be exactly what
+    # json.dumps(separators=(",", ":")) makes of the decoded message, key order included
+    path = tmp_path / "run.mcap"
+    _write(path, 2.0)
+    seen = set()
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            if channel.topic in ("/rov/state", "/rov/pose", "/tf", "/operator/command",
+                                 "/haptics/intensity"):
+                seen.add(channel.topic)
+                again = json.dumps(json.loads(message.data), separators=(",", ":"),
+                                   allow_nan=False).encode()
+                assert message.data == again, channel.topic
+    assert len(seen) == 5
+
+
+def test_non_finite_command_or_intensity_is_refused(tmp_path):
+    w = TrialLogWriter(tmp_path / "x.mcap", trial=TRIAL, route=ROUTE)
+    axes = {"surge": 0.0, "sway": 0.0, "heave": 0.0, "yaw": 0.0}
+    with pytest.raises(ValueError):
+        w.command(0, issued={**axes, "yaw": float("nan")}, applied=axes)
+    with pytest.raises(ValueError):
+        w.haptics(0, clearance=[1.0, 2.0], intensity=[0.0, float("inf")])
+    w.close()

@@ -15,6 +15,7 @@ reader, stopping at the cut), with a warning.
 from __future__ import annotations
 
 import base64
+import itertools
 import json
 import logging
 import math
@@ -28,7 +29,8 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 from mcap.exceptions import McapError
-from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
+from mcap.opcode import Opcode
+from mcap.records import Channel, Footer, Header, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
@@ -66,6 +68,91 @@ _ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
 _REPR = float.__repr__  # what the encoder writes for a finite float
 _ISFINITE = math.isfinite
 _VEC_FORMAT = {keys: "{" + ",".join(f'"{k}":%r' for k in keys) + "}" for keys in ("xyz", "xyzw")}
+_COMMAND_FORMAT = ('"issued":{' + ",".join(f'"{k}":%r' for k in COMMAND_AXES) + '},"applied":{'
+                   + ",".join(f'"{k}":%r' for k in COMMAND_AXES) + "}}")
+
+
+# MCAP Message record (spec: mcap.dev/spec#message-op0x05): opcode, record length, channel
+# id, sequence, log time, publish time; then the data
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+_MESSAGE_OPCODE = 0x05
+_MESSAGE_FIXED = 2 + 4 + 8 + 8
+
+
+class _PackedMessageIndex(MessageIndex):
+    """A ``MessageIndex`` whose records are written with one ``struct.pack`` (same bytes)."""
+
+    def write(self, stream) -> None:
+        n = len(self.records)
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write(struct.pack(f"<HI{2 * n}Q", self.channel_id, 16 * n,
+                                 *itertools.chain.from_iterable(self.records)))
+        stream.finish_record()
+
+
+class _MessageAppender:
+    """``mcap.writer.Writer.add_message`` without its per-message Python layers.
+
+    The library's call builds a ``Message`` record object and writes it field by
+    field through five calls; this packs the record's header in one
+    ``struct.pack`` into the open chunk and does the same bookkeeping (file
+    statistics, chunk times, message index), so the file has the same bytes
+    (``tests/test_trial_log.py::test_fast_message_path_writes_the_library_bytes``).
+    It reaches into the writer's private state, so it is used only when that
+    state looks as expected (mcap-python 1.x); otherwise :meth:`add` is the
+    library's own ``add_message``.
+    """
+
+    def __init__(self, writer: Writer, chunk_size: int) -> None:
+        self._writer = writer
+        self._chunk_size = chunk_size
+        stats = getattr(writer, "_Writer__statistics", None)
+        chunk = getattr(writer, "_Writer__chunk_builder", None)
+        finalize = getattr(writer, "_Writer__maybe_finalize_chunk", None)
+        buf = getattr(getattr(chunk, "record_writer", None), "_buffer", None)
+        ok = (
+            stats is not None and chunk is not None and callable(finalize)
+            and all(hasattr(stats, a) for a in ("message_count", "message_start_time",
+                                                "message_end_time", "channel_message_counts"))
+            and all(hasattr(chunk, a) for a in ("message_start_time", "message_end_time",
+                                                "message_indices", "num_messages"))
+            and hasattr(buf, "write") and hasattr(buf, "tell")
+        )
+        self.fast = bool(ok)
+        self._stats, self._chunk, self._finalize = stats, chunk, finalize
+
+    def add(self, channel_id: int, t_ns: int, data: bytes, sequence: int) -> None:
+        if not self.fast:
+            self._writer.add_message(channel_id, log_time=t_ns, data=data, publish_time=t_ns,
+                                     sequence=sequence)
+            return
+        st, ch = self._stats, self._chunk
+        if st.message_count == 0:
+            st.message_start_time = t_ns
+        elif t_ns < st.message_start_time:
+            st.message_start_time = t_ns
+        if t_ns > st.message_end_time:
+            st.message_end_time = t_ns
+        st.channel_message_counts[channel_id] += 1
+        st.message_count += 1
+        if ch.num_messages == 0:
+            ch.message_start_time = t_ns
+        elif t_ns < ch.message_start_time:
+            ch.message_start_time = t_ns
+        if t_ns > ch.message_end_time:
+            ch.message_end_time = t_ns
+        buf = ch.record_writer._buffer  # a new BytesIO after each chunk
+        index = ch.message_indices.get(channel_id)
+        if not index:
+            index = ch.message_indices[channel_id] = _PackedMessageIndex(channel_id, [])
+        offset = buf.tell()
+        index.records.append((t_ns, offset))
+        ch.num_messages += 1
+        buf.write(_MESSAGE_HEAD.pack(_MESSAGE_OPCODE, _MESSAGE_FIXED + len(data), channel_id,
+                                     sequence, t_ns, t_ns))
+        buf.write(data)
+        if buf.tell() > self._chunk_size:
+            self._finalize()
 
 
 def _stamp(t_ns: int) -> dict[str, int]:
@@ -86,6 +173,15 @@ def _vec_json(v, keys: str = "xyz") -> str:  # keys: a key of _VEC_FORMAT
     if not all(map(_ISFINITE, xs)):
         return _ENCODE(dict(zip(keys, xs, strict=True)))  # raises as json.dumps does
     return _VEC_FORMAT[keys] % tuple(xs)  # %r of a float is its repr
+
+
+def _floats(v, n: int) -> list[float]:
+    """The n values of a vector as plain floats (the shape check of :func:`_vec_json`)."""
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (n,):
+        keys = "xyzw"[:n]
+        raise ValueError(f"expected {n} values for {{{','.join(keys)}}}, got {a.shape}")
+    return a.tolist()
 
 
 def _vec(v, keys: str = "xyz") -> dict[str, float]:
@@ -180,8 +276,9 @@ class TrialLogWriter:
         route_meta = _json_meta(self._route)
         self.path = Path(path)
         self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        self._mcap = Writer(self._file, chunk_size=8 * 1024 * 1024,
-                            compression=CompressionType.ZSTD)
+        chunk_size = 8 * 1024 * 1024
+        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._append = _MessageAppender(self._mcap, chunk_size)
         self._mcap.start(profile="", library=f"nirsflow {__version__}")
         self._mcap.add_metadata(METADATA_TRIAL, trial_meta)
         self._mcap.add_metadata(METADATA_ROUTE, route_meta)
@@ -209,14 +306,20 @@ class TrialLogWriter:
             raise ValueError("write to a closed TrialLogWriter")
         self._emit_data(topic, t_ns, _ENCODE(message).encode())
 
-    def _emit_data(self, topic: str, t_ns: int, data: bytes) -> None:
-        """Write one message already encoded as JSON bytes."""
+    def _emit_data(self, topic: str, t_ns: int, data: bytes, *, check_flush: bool = True) -> None:
+        """Write one message already encoded as JSON bytes.
+
+        ``check_flush=False`` only right after a message with the same time:
+        the check that followed that one left ``t_ns - last flush < interval``
+        (it flushed, set the clock, or found it so), so it could not act now.
+        """
         if self._closed:
             raise ValueError("write to a closed TrialLogWriter")
-        cid = self._channel(topic)
-        self._sequence[topic] += 1
-        self._mcap.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns,
-                               sequence=self._sequence[topic])
+        cid = self._channels.get(topic) or self._channel(topic)
+        seq = self._sequence[topic] = self._sequence[topic] + 1
+        self._append.add(cid, t_ns, data, seq)
+        if not check_flush:
+            return
         if self._last_flush_ns is None:
             self._last_flush_ns = t_ns
         elif t_ns - self._last_flush_ns >= self._interval_ns:
@@ -243,8 +346,13 @@ class TrialLogWriter:
         # 90 Hz × three messages: written as JSON text directly, each vector once; the
         # bytes are what ``_ENCODE`` makes of the message dicts (key order included).
         t = self._time(t_ns)
-        pos, quat = _vec_json(position), _vec_json(orientation, "xyzw")
-        lin, ang = _vec_json(linear_velocity), _vec_json(angular_velocity)
+        vecs = [_floats(position, 3), _floats(orientation, 4), _floats(linear_velocity, 3),
+                _floats(angular_velocity, 3)]
+        if not all(map(_ISFINITE, itertools.chain.from_iterable(vecs))):
+            for v, keys in zip(vecs, ("xyz", "xyzw", "xyz", "xyz"), strict=True):
+                _vec_json(v, keys)  # raises as json.dumps does
+        pos, quat = _VEC_FORMAT["xyz"] % tuple(vecs[0]), _VEC_FORMAT["xyzw"] % tuple(vecs[1])
+        lin, ang = _VEC_FORMAT["xyz"] % tuple(vecs[2]), _VEC_FORMAT["xyz"] % tuple(vecs[3])
         clear = _clearance(min_clearance)
         stamp = _stamp_json(t)
         self._emit_data("/rov/state", t, (
@@ -252,22 +360,27 @@ class TrialLogWriter:
             f'"linear_velocity":{lin},"angular_velocity":{ang},'
             f'"in_collision":{"true" if in_collision else "false"},'
             f'"min_clearance":{"null" if clear is None else _REPR(clear)}}}').encode())
+        # same time stamp: no flush can fall between these (see _emit_data)
         self._emit_data("/rov/pose", t, (
             f'{{"timestamp":{stamp},"frame_id":"world",'
-            f'"pose":{{"position":{pos},"orientation":{quat}}}}}').encode())
+            f'"pose":{{"position":{pos},"orientation":{quat}}}}}').encode(), check_flush=False)
         self._emit_data("/tf", t, (
             f'{{"timestamp":{stamp},"parent_frame_id":"world","child_frame_id":"base_link",'
-            f'"translation":{pos},"rotation":{quat}}}').encode())
+            f'"translation":{pos},"rotation":{quat}}}').encode(), check_flush=False)
 
     def command(self, t_ns: int, *, issued: Mapping[str, float],
                 applied: Mapping[str, float]) -> None:
         """Operator command as issued and as applied after the delay line."""
         t = self._time(t_ns)
-        self._emit("/operator/command", t, {
-            "timestamp": _stamp(t),
-            "issued": {k: float(issued[k]) for k in COMMAND_AXES},
-            "applied": {k: float(applied[k]) for k in COMMAND_AXES},
-        })
+        xs = [float(issued[k]) for k in COMMAND_AXES] + [float(applied[k]) for k in COMMAND_AXES]
+        if not all(map(_ISFINITE, xs)):
+            self._emit("/operator/command", t, {  # raises as json.dumps does
+                "timestamp": _stamp(t), "issued": dict(zip(COMMAND_AXES, xs[:4], strict=True)),
+                "applied": dict(zip(COMMAND_AXES, xs[4:], strict=True))})
+            return
+        # 90 Hz: the encoder's bytes for that dict, written directly
+        self._emit_data("/operator/command", t, (
+            f'{{"timestamp":{_stamp_json(t)},' + _COMMAND_FORMAT % tuple(xs)).encode())
 
     def haptics(self, t_ns: int, *, clearance: Sequence[float],
                 intensity: Sequence[float]) -> None:
@@ -275,11 +388,17 @@ class TrialLogWriter:
         t = self._time(t_ns)
         if len(clearance) != len(intensity):
             raise ValueError("clearance and intensity need one entry per actuator each")
-        self._emit("/haptics/intensity", t, {
-            "timestamp": _stamp(t),
-            "clearance": _clearances(clearance),
-            "intensity": np.asarray(intensity, dtype=float).reshape(-1).tolist(),
-        })
+        clear = _clearances(clearance)
+        inten = np.asarray(intensity, dtype=float).reshape(-1).tolist()
+        if not all(map(_ISFINITE, inten)):
+            self._emit("/haptics/intensity", t, {  # raises as json.dumps does
+                "timestamp": _stamp(t), "clearance": clear, "intensity": inten})
+            return
+        # 90 Hz: the encoder's bytes for that dict, written directly
+        self._emit_data("/haptics/intensity", t, (
+            f'{{"timestamp":{_stamp_json(t)},"clearance":['
+            + ",".join(["null" if x is None else _REPR(x) for x in clear])
+            + '],"intensity":[' + ",".join(map(_REPR, inten)) + "]}").encode())
 
     def viewpoint(self, t_ns: int, *, position, orientation, cost: Mapping[str, float],
                   candidates: int) -> None:

@@ -35,7 +35,9 @@ class PerceptionConfig(StrictModel):
         means all around (no field-of-view limit).
     occluded : bool
         Whether the view is occluded by the facility (the route ahead is seen
-        only as far as a ray from the camera reaches it).
+        only as far as a ray from the camera reaches it). The exocentric view
+        ignores it: what it sees is what the DAVS camera's sight lines reach
+        (:mod:`sim.operator.davs_view`).
     rays_h, rays_v : int
         Ray grid over the field of view used to judge margins (horizontal ×
         vertical).
@@ -74,7 +76,9 @@ def _ego() -> PerceptionConfig:
 
 
 def _exo() -> PerceptionConfig:
-    # DAVS placeholder: wide, unoccluded third-person view, lower judgement noise.
+    # the DAVS view: margins from rays all around the vehicle (360° × 180°), judged with
+    # these lower errors where the DAVS camera sees the surface (the egocentric ones where
+    # it does not); what is seen comes from the camera's sight lines, not from `occluded`
     return PerceptionConfig(
         hfov_deg=360.0,
         vfov_deg=180.0,
@@ -131,8 +135,10 @@ class OperatorConfig(StrictModel):
     population : PopulationConfig
         Trait means and spreads.
     cruise_speed_m_s : float
-        Preferred speed in open water for skill 1, m/s (the paper's mean
-        speed ≈ 0.97 m/s at 0 s delay, Table I).
+        Preferred speed in open water for skill 1, m/s; above the vehicle's
+        full-stick speed (0.974 m/s for the study's vehicle), so most
+        participants hold the stick at the stop in open water (the paper's
+        0 s speeds, ≈ 0.97 m/s in Table I, are the vehicle's top speed).
     full_surge_speed_m_s, full_sway_speed_m_s, full_heave_speed_m_s : float
         Speed the operator expects from a full stick deflection, m/s, when
         no :class:`~sim.operator.stick.StickMap` learnt from the vehicle is
@@ -178,12 +184,19 @@ class OperatorConfig(StrictModel):
         Share of the loop delay the operator extrapolates the delayed state
         over (skill 1), 0–1.
     move_and_wait_delay_s : float
-        Loop latency (round trip + RT) above which the operator moves and
-        waits in tight places (Ferrell 1965), s.
+        Transmission round trip (control + telemetry delay, without the
+        reaction time, which the 0 s condition has too) from which the
+        operator moves and waits in tight places (Ferrell 1965), s; 0.75:
+        of the study's delays, only 1.0 s.
     move_and_wait_margin_m : float
         Judged margin under which a place counts as tight, m.
     settle_s : float
-        Extra wait after a move, beyond the round trip, s.
+        Extra wait after a move, beyond the transmission round trip, s.
+    yaw_rate_feedback : float
+        Gain on (wanted − seen) yaw rate added to the wanted yaw rate before
+        the stick map, like the surge speed feedback (0: none); 0.3 keeps
+        the rate loop (gain ≈ 2 × 0.3 rad/s through the stick map near 0) inside
+        the phase margin at the 1.3 s latency of the 1.0 s condition.
     """
 
     rate_hz: float = Field(30.0, gt=0.0)
@@ -191,7 +204,7 @@ class OperatorConfig(StrictModel):
     egocentric: PerceptionConfig = Field(default_factory=_ego)
     exocentric: PerceptionConfig = Field(default_factory=_exo)
     population: PopulationConfig = PopulationConfig()
-    cruise_speed_m_s: float = Field(1.0, gt=0.0)
+    cruise_speed_m_s: float = Field(1.3, gt=0.0)
     full_surge_speed_m_s: float = Field(1.5, gt=0.0)
     full_sway_speed_m_s: float = Field(1.0, gt=0.0)
     full_heave_speed_m_s: float = Field(1.0, gt=0.0)
@@ -212,6 +225,7 @@ class OperatorConfig(StrictModel):
     align_speed_m_s: float = Field(0.4, ge=0.0)
     haptic_gain: float = Field(1.5, ge=0.0)
     prediction: float = Field(0.5, ge=0.0, le=1.0)
-    move_and_wait_delay_s: float = Field(1.1, gt=0.0)
+    move_and_wait_delay_s: float = Field(0.75, gt=0.0)
     move_and_wait_margin_m: float = Field(0.2, ge=0.0)
     settle_s: float = Field(0.3, ge=0.0)
+    yaw_rate_feedback: float = Field(0.3, ge=0.0)

@@ -109,7 +109,8 @@ class MoveAndWait:
     Parameters
     ----------
     latency_s : float
-        Loop latency (round trip + reaction time), s.
+        Delay the operator waits out to see a move's result: the synthetic
+        operator passes the transmission round trip (Ferrell 1965), s.
     min_latency_s : float
         Latency from which the strategy is used, s.
     settle_s : float

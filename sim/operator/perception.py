@@ -14,12 +14,13 @@ the telemetry carries.
 - **haptic**: the egocentric view, plus the actuator intensities, inverted
   through the (trained) intensity law into a clearance per sector
   (:func:`clearance_from_intensity`).
-- **exocentric**: a *placeholder for the DAVS view* until the DAVS optimiser
-  exists: a third-person view that shows the vehicle in its surroundings all
-  around (no field-of-view limit, no occlusion of the route ahead) with lower
-  judgement noise (:func:`sim.operator.config._exo`). The DAVS work replaces
-  it with a view whose occlusion and entropy terms set how well the scene is
-  judged.
+- **exocentric**: the DAVS view (paper III-B; :mod:`sim.operator.davs_view`):
+  a third-person camera at c_final looking at the vehicle. Margins are judged
+  from rays all around the vehicle's centre, with the exocentric (lower)
+  judgement noise where the camera sees the surface that sets a margin and
+  with the egocentric noise where it does not (:func:`camera_sees`,
+  :func:`hidden_margin_axes`); the route ahead is seen only where it is in
+  the camera's view cone and the camera's sight line reaches it.
 
 Judged distances are the true ones scaled by ``distance_scale`` (~0.74 in
 video and VR, Renner et al. 2013, ACM CSUR 46:23) and multiplied by
@@ -38,7 +39,9 @@ from .config import PerceptionConfig
 __all__ = [
     "MARGIN_AXES",
     "Telemetry",
+    "camera_sees",
     "clearance_from_intensity",
+    "hidden_margin_axes",
     "margins_from_hits",
     "quat_to_matrix",
     "view_rays",
@@ -202,3 +205,79 @@ def clearance_from_intensity(
     rel = np.minimum(np.maximum(np.asarray(intensity, dtype=float) / i_max, 0.0), 1.0)
     d = d_thresh - (d_thresh - d_min) * rel ** (1.0 / gamma)
     return np.where(rel > 0.0, d, np.inf)
+
+
+def camera_sees(
+    raycaster, eye, targets, *, forward, cos_half_angle: float, tol_m: float = 0.05
+) -> np.ndarray:
+    """Which points a camera at ``eye`` sees: inside its view cone, nothing in between.
+
+    A target is seen when the angle between ``forward`` and the sight line
+    eye → target is at most the cone's half-angle, and a ray cast from the
+    eye along the sight line meets no surface more than ``tol_m`` before the
+    target (a target on a surface is seen; the camera inside a solid, where
+    the ray cast gives 0, sees nothing). This is what the DAVS camera's
+    picture shows of the scene: the paper's J_occ penalises sight lines to
+    the ROV that the map occludes, and the picture is rendered from the same
+    map (paper III-B, III-C).
+
+    Parameters
+    ----------
+    raycaster : object with ``raycast(origins, directions, max_dist)``
+        The facility (:class:`sim.operator.synthetic.Raycaster`).
+    eye : array-like of shape (3,)
+        Camera position in the world, m.
+    targets : array-like of shape (n, 3)
+        Points in the world, m.
+    forward : array-like of shape (3,)
+        Unit viewing direction of the camera (its optical axis).
+    cos_half_angle : float
+        Cosine of the half-angle of the camera's view cone.
+    tol_m : float, default=0.05
+        Slack of the occlusion test, m.
+
+    Returns
+    -------
+    ndarray of shape (n,), bool
+    """
+    eye = np.asarray(eye, dtype=float).reshape(3)
+    pts = np.asarray(targets, dtype=float).reshape(-1, 3)
+    if len(pts) == 0:
+        return np.zeros(0, dtype=bool)
+    fwd = np.asarray(forward, dtype=float).reshape(3)
+    to = pts - eye
+    dist = np.sqrt(np.einsum("ij,ij->i", to, to))
+    at_eye = dist < 1e-9
+    dirs = np.where(at_eye[:, None], fwd, to / np.where(at_eye, 1.0, dist)[:, None])
+    in_cone = at_eye | (dirs @ fwd >= cos_half_angle)
+    hit = np.asarray(
+        raycaster.raycast(np.broadcast_to(eye, pts.shape), dirs, float(dist.max()) + tol_m), dtype=float
+    )
+    return in_cone & (hit >= dist - tol_m)
+
+
+def hidden_margin_axes(hits_body: np.ndarray, seen: np.ndarray, half_extents: np.ndarray) -> np.ndarray:
+    """Margins set by a surface the camera does not see.
+
+    The margin along an axis is set by the nearest surface point on that
+    axis (:func:`margins_from_hits`); it is *hidden* when that point is not
+    seen, i.e. when the margins from the seen points alone are larger than
+    the margins from all points.
+
+    Parameters
+    ----------
+    hits_body : ndarray of shape (R, 3)
+        Surface points relative to the vehicle centre, body frame, m (NaN rows: no hit).
+    seen : ndarray of shape (R,), bool
+        Whether the camera sees each point (:func:`camera_sees`).
+    half_extents : ndarray of shape (3,)
+        Half length, width and height of the vehicle's box, m.
+
+    Returns
+    -------
+    ndarray of shape (8,), bool
+        One flag per margin, in the order of :data:`MARGIN_AXES`.
+    """
+    hits = np.asarray(hits_body, dtype=float)
+    seen_hits = np.where(np.asarray(seen, dtype=bool)[:, None], hits, np.nan)
+    return margins_from_hits(hits, half_extents) < margins_from_hits(seen_hits, half_extents)

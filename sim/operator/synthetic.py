@@ -14,7 +14,7 @@ One update per operator tick (``OperatorConfig.rate_hz``):
 4. *Control* (:mod:`sim.operator.control`): heading towards the preview
    point and back onto the route with the crossover gain ωc = (π/2 − PM)/τ;
    push away from walls judged closer than the wanted margin (and from
-   actuators that buzz); speed from perceived risk (v·τ ≤ visible margin,
+   actuators that buzz); yaw-rate feedback on the seen yaw rate; speed from perceived risk (v·τ ≤ visible margin,
    slower in turns and where the route ahead is hidden); move-and-wait in
    tight places under large delay; neuromuscular lag and signal-dependent
    motor noise.
@@ -28,6 +28,7 @@ the closed loop with the vehicle.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
@@ -40,7 +41,9 @@ from .control import FirstOrderLag, MoveAndWait, crossover_frequency, risk_limit
 from .noise import OUProcess
 from .perception import (
     Telemetry,
+    camera_sees,
     clearance_from_intensity,
+    hidden_margin_axes,
     margins_from_hits,
     quat_to_matrix,
     view_rays,
@@ -55,6 +58,7 @@ Modality = Literal["egocentric", "haptic", "exocentric"]
 
 _VIEW_RANGE_M = 6.0
 _PREVIEW_FRACTIONS = np.array([1.0, 0.75, 0.5, 0.3, 0.15])
+_VIEWPOINTS_KEPT = 64  # exocentric camera frames remembered (6.4 s at 10 Hz)
 
 
 class Raycaster(Protocol):
@@ -152,6 +156,18 @@ class SyntheticOperator:
             np.zeros(3) if modality == "exocentric" else np.asarray(camera_offset, dtype=float)
         )
         self.rays_body = view_rays(self.view)  # (R, 3)
+        # exocentric: the DAVS camera frames received (see_viewpoint), and the extra error
+        # on margins set by a surface the camera does not see, which tops the exocentric
+        # judgement error up to the egocentric one (variances of independent OU errors
+        # add); drawn from its own stream, so the other errors draw what they drew before
+        self._viewpoints: deque[tuple[int, np.ndarray, np.ndarray, float]] = deque(maxlen=_VIEWPOINTS_KEPT)
+        self._hidden_err: OUProcess | None = None
+        if modality == "exocentric":
+            ego = config.egocentric
+            top_up = math.sqrt(max(ego.margin_error_rel**2 - self.view.margin_error_rel**2, 0.0))
+            self._hidden_err = OUProcess(rng.spawn(1)[0], top_up / traits.skill, tau_s=ego.error_tau_s, size=8)
+        self.last_preview_m = 0.0
+        self.last_hidden = np.zeros(8, dtype=bool)
         if stick is None:
             full = [
                 config.full_surge_speed_m_s,
@@ -161,10 +177,12 @@ class SyntheticOperator:
             ]
             stick = StickMap(commands=np.array([0.0, 1.0]), speeds=np.c_[np.zeros(4), full])
         self.stick = stick
+        self.round_trip_s = float(round_trip_s)
         self.latency_s = round_trip_s + traits.reaction_time_s
         self.dt_s = 1.0 / config.rate_hz
 
         skill = traits.skill
+        self._predict = min(config.prediction * skill, 1.0)
         # effective loop delay at crossover: round trip, reaction, hand, vehicle, frame interval
         self._wc = crossover_frequency(
             self.latency_s
@@ -175,8 +193,8 @@ class SyntheticOperator:
             min_rad_s=config.crossover_min_rad_s,
             max_rad_s=config.crossover_max_rad_s * skill,
         )
-        self._predict = min(config.prediction * skill, 1.0)
         self._margin = config.margin_m * traits.caution
+        # open-water speed: the preferred speed, at most the full-stick speed
         self._cruise = config.cruise_speed_m_s * skill
         v = self.view
         self._margin_err = OUProcess(rng, v.margin_error_rel / skill, tau_s=v.error_tau_s, size=8)
@@ -184,8 +202,10 @@ class SyntheticOperator:
         self._yaw_err = OUProcess(rng, v.heading_error_rad / skill, tau_s=v.error_tau_s, size=1)
         self._motor = OUProcess(rng, 1.0 / skill, tau_s=0.5, size=4)  # scaled per command
         self._hand = FirstOrderLag(config.neuromuscular_tau_s, 4)
+        # Ferrell (1965): the strategy answers the transmission delay (the reaction
+        # time is there at 0 s too); a wait lasts until the move's result is seen
         self._mw = MoveAndWait(
-            self.latency_s,
+            self.round_trip_s,
             min_latency_s=config.move_and_wait_delay_s,
             settle_s=config.settle_s,
             move_s=2.0 * self.latency_s,
@@ -200,15 +220,53 @@ class SyntheticOperator:
         self.last_phase = "continuous"
         self.last_limit = "cruise"
         self.last_margins = np.full(8, np.inf)
+        self.last_speed = 0.0
+        self.last_heading_err = 0.0
 
     # --- perception ------------------------------------------------------------------
 
+    def see_viewpoint(self, t_ns: int, *, position, rotation, half_angle_deg: float) -> None:
+        """Receive one frame of the exocentric (DAVS) camera.
+
+        The operator judges the telemetry of time t from the picture that
+        showed it: the latest frame computed from telemetry no newer than t.
+
+        Parameters
+        ----------
+        t_ns : int
+            Time of the telemetry the frame was computed from, ns.
+        position : array-like of shape (3,)
+            Camera position c_final in the world, m.
+        rotation : array-like of shape (3, 3)
+            R_wv: columns are the camera's forward (its optical axis, towards
+            the ROV), left and up axes in the world.
+        half_angle_deg : float
+            Half-angle of the camera's view cone, degrees.
+        """
+        self._viewpoints.append(
+            (
+                int(t_ns),
+                np.array(position, dtype=float).reshape(3),
+                np.array(rotation, dtype=float).reshape(3, 3),
+                math.cos(math.radians(half_angle_deg)),
+            )
+        )
+
     def _look(self, tel: Telemetry) -> tuple[np.ndarray, float]:
-        """One view frame: cast the rays; return true margins (6,) and the visible preview, m.
+        """One view frame: cast the rays; return true margins (8,) and the visible preview, m.
 
         The preview is the arc length ahead of the vehicle's route position up
         to the farthest candidate point that is in the field of view and not
         hidden behind a surface (all of ``preview_m`` for an unoccluded view).
+
+        Exocentric: the margins come from the rays around the vehicle's
+        centre, and those set by a surface the DAVS camera does not see
+        (outside its view cone or behind another surface, from c_final) carry
+        the egocentric judgement error instead of the exocentric one; the
+        route ahead counts as visible where the camera sees it. The paper's
+        DAVS chooses the camera to keep the ROV unoccluded and the visible
+        free space rich (III-B); a surface it leaves hidden is judged no better
+        than from the onboard camera. Before the first frame nothing is seen.
         """
         R = quat_to_matrix(tel.orientation)
         cam_w = tel.position + R @ self.cam
@@ -225,9 +283,27 @@ class SyntheticOperator:
         dist = np.asarray(self.facility.raycast(origins, dirs, _VIEW_RANGE_M), dtype=float)
         ray_d = dist[:n_rays]
         ray_d = np.where(ray_d <= _VIEW_RANGE_M, ray_d, np.nan)
-        margins = margins_from_hits(self.cam + ray_d[:, None] * dirs_body, self.half)
+        hits_body = self.cam + ray_d[:, None] * dirs_body
+        margins = margins_from_hits(hits_body, self.half)
 
-        if self.view.occluded:
+        if self.modality == "exocentric":
+            frame = next((f for f in reversed(self._viewpoints) if f[0] <= tel.t_ns), None)
+            hit = np.isfinite(ray_d)
+            n_hit = int(hit.sum())
+            targets = np.vstack([cam_w + ray_d[hit, None] * dirs[:n_rays][hit], prev_pts])
+            if frame is None:
+                seen = np.zeros(len(targets), dtype=bool)
+            else:
+                _, eye, rot, cos_half = frame
+                seen = camera_sees(self.facility, eye, targets, forward=rot[:, 0], cos_half_angle=cos_half)
+            seen_hits = np.zeros(n_rays, dtype=bool)
+            seen_hits[hit] = seen[:n_hit]
+            hidden = hidden_margin_axes(hits_body, seen_hits, self.half)
+            err = self._hidden_err.step(self._frame_every * self.dt_s)
+            margins = np.where(hidden, margins * np.exp(err), margins)
+            visible = seen[n_hit:]
+            self.last_hidden = hidden
+        elif self.view.occluded:
             prev_body = prev_dirs @ R  # world → body
             az = np.degrees(np.arctan2(prev_body[:, 1], prev_body[:, 0]))
             el = np.degrees(np.arcsin(np.clip(prev_body[:, 2], -1, 1)))
@@ -238,10 +314,12 @@ class SyntheticOperator:
             )
         else:
             visible = np.ones(len(prev_pts), dtype=bool)
+        preview = 0.0
         if visible.any():
             k = int(np.argmax(visible))  # candidates run far → near
-            return margins, float(s_prev[k] - self._s_hint)
-        return margins, 0.0
+            preview = float(s_prev[k] - self._s_hint)
+        self.last_preview_m = preview
+        return margins, preview
 
     # --- the update ------------------------------------------------------------------
 
@@ -362,8 +440,13 @@ class SyntheticOperator:
         }
         self.last_limit = min(limits, key=limits.__getitem__)
         speed = limits[self.last_limit]
+        self.last_speed, self.last_heading_err = speed, heading_err
         surge_fb = 0.5 * (speed - float(tel.linear_velocity @ np.array([cy, sy, 0.0])))
         yaw_rate = wc * heading_err
+        # rate feedback on the yaw rate seen, as for surge: the vehicle's yaw has no linear
+        # damping, so for small corrections the stick drives a yaw acceleration (K/s²), which
+        # the operator damps by watching the image turn (McRuer & Jex 1967: lead for K/s²)
+        yaw_rate = yaw_rate + self.cfg.yaw_rate_feedback * (yaw_rate - tel.yaw_rate)
 
         # tight: a wall beside or ahead closer than the move-and-wait margin (depth is held)
         side_m = min(float(margins[2]), float(margins[3]), front_m - self.cfg.stop_margin_m)

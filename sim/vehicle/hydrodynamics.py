@@ -61,7 +61,7 @@ class Hydrodynamics:
                    cfg.water_density * cfg.gravity * cfg.displaced_volume,
                    np.asarray(cfg.center_of_buoyancy, float))
 
-    def wrench(self, nu, rot, tau_thr) -> list[float]:
+    def wrench(self, nu, up, tau_thr) -> list[float]:
         """The body-frame wrench to apply to MuJoCo's rigid body.
 
         Written out in scalars: on 6-vectors this is ~20× faster than NumPy's
@@ -71,8 +71,9 @@ class Hydrodynamics:
         ----------
         nu : sequence of 6 float
             Body velocity (u, v, w, p, q, r), m/s and rad/s.
-        rot : ndarray of shape (3, 3)
-            Body-to-world rotation.
+        up : sequence of 3 float
+            World up (+z) in body coordinates: the third row of the
+            body-to-world rotation R.
         tau_thr : sequence of 6 float
             Thruster wrench, body frame, N and N·m.
 
@@ -85,29 +86,29 @@ class Hydrodynamics:
         m = self.mass
         ix, iy, iz = self._inertia
         ax, ay, az, ak, am, an = self._added
-        # C_RB ν = (m ω×v, ω×Iω)
-        crb = (m * (q * w - r * v), m * (r * u - p * w), m * (p * v - q * u),
-               q * iz * r - r * iy * q, r * ix * p - p * iz * r, p * iy * q - q * ix * p)
-        # C_A ν = (ω×(A_v v), v×(A_v v) + ω×(A_ω ω))
-        au, av, aw = ax * u, ay * v, az * w
-        ap, aq, ar = ak * p, am * q, an * r
-        ca = (q * aw - r * av, r * au - p * aw, p * av - q * au,
-              v * aw - w * av + q * ar - r * aq,
-              w * au - u * aw + r * ap - p * ar,
-              u * av - v * au + p * aq - q * ap)
-        # g(η): world up in body coordinates is the third row of R
-        ux, uy, uz = float(rot[2, 0]), float(rot[2, 1]), float(rot[2, 2])
-        net = self.buoyancy - self.weight
+        # g(η): world up in body coordinates
+        ux, uy, uz = up
         bx, by, bz = self.buoyancy * ux, self.buoyancy * uy, self.buoyancy * uz
         xb, yb, zb = self._r_b
-        rest = (net * ux, net * uy, net * uz, yb * bz - zb * by, zb * bx - xb * bz, xb * by - yb * bx)
-        out = []
-        for i in range(6):
-            x = nu[i]
-            damp = (self._d_lin[i] + self._d_quad[i] * abs(x)) * x
-            k = self._gain[i]
-            out.append(k * (tau_thr[i] + rest[i] - damp - ca[i]) + (1.0 - k) * crb[i])
-        return out
+        net = self._net
+        # per axis: K (τ + g − D(ν)ν − C_A ν) + (1 − K) C_RB ν, with
+        # C_RB ν = (m ω×v, ω×Iω) and C_A ν = (ω×(A_v v), v×(A_v v) + ω×(A_ω ω))
+        au, av, aw = ax * u, ay * v, az * w
+        ap, aq, ar = ak * p, am * q, an * r
+        (l0, l1, l2, l3, l4, l5), (q0, q1, q2, q3, q4, q5) = self._d_lin, self._d_quad
+        (k0, k1, k2, k3, k4, k5), (c0, c1, c2, c3, c4, c5) = self._gain, self._one_minus_gain
+        t0, t1, t2, t3, t4, t5 = tau_thr
+        return [
+            k0 * (t0 + net * ux - (l0 + q0 * abs(u)) * u - (q * aw - r * av)) + c0 * (m * (q * w - r * v)),
+            k1 * (t1 + net * uy - (l1 + q1 * abs(v)) * v - (r * au - p * aw)) + c1 * (m * (r * u - p * w)),
+            k2 * (t2 + net * uz - (l2 + q2 * abs(w)) * w - (p * av - q * au)) + c2 * (m * (p * v - q * u)),
+            k3 * (t3 + (yb * bz - zb * by) - (l3 + q3 * abs(p)) * p
+                  - (v * aw - w * av + q * ar - r * aq)) + c3 * (q * iz * r - r * iy * q),
+            k4 * (t4 + (zb * bx - xb * bz) - (l4 + q4 * abs(q)) * q
+                  - (w * au - u * aw + r * ap - p * ar)) + c4 * (r * ix * p - p * iz * r),
+            k5 * (t5 + (xb * by - yb * bx) - (l5 + q5 * abs(r)) * r
+                  - (u * av - v * au + p * aq - q * ap)) + c5 * (p * iy * q - q * ix * p),
+        ]
 
     def __post_init__(self) -> None:
         # plain-float copies for the scalar kernel
@@ -117,6 +118,8 @@ class Hydrodynamics:
         object.__setattr__(self, "_d_quad", tuple(float(x) for x in self.d_quad))
         object.__setattr__(self, "_gain", tuple(float(x) for x in self.gain))
         object.__setattr__(self, "_r_b", tuple(float(x) for x in self.r_b))
+        object.__setattr__(self, "_one_minus_gain", tuple(1.0 - k for k in self._gain))
+        object.__setattr__(self, "_net", float(self.buoyancy - self.weight))
 
     def steady_speed(self, axis: int, force: float) -> float:
         """Speed at which damping balances a constant force on one axis: d_lin·u + d_quad·u|u| = F."""

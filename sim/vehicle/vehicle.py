@@ -131,6 +131,8 @@ class Vehicle:
         self._stab = np.linalg.pinv(self._alloc)[:, 3:5]  # thrust (N) per N·m of roll, pitch
         self._stab_peak = tuple(float(x) for x in np.abs(self._stab).max(axis=0))
         self._pilot, self._torque = np.zeros(len(POSITIONS)), (0.0, 0.0)
+        self._last_key: tuple | None = None  # the last command step() was given, and its
+        self._last: tuple = ()  # pilot thrusts, wrench and peak
         self.reset(np.zeros(3), 0.0)
 
     @property
@@ -170,33 +172,44 @@ class Vehicle:
         n_substeps : int, default=1
             Number of physics steps of ``1/physics_hz`` s.
         """
-        cfg, hydro = self.config, self._hydro
-        pilot = thrust(self.thruster_inputs(command), cfg.thrust_curve, cfg.thrust_scale)  # = demand
-        pilot_wrench = (self._alloc @ pilot).tolist()
-        pilot_peak = float(np.abs(pilot).max())
-        d, body = self.data, self._body
-        kp, kd = cfg.stabilize_kp, cfg.stabilize_kd
+        cfg, wrench = self.config, self._hydro.wrench
+        key = tuple(np.asarray(command, float).reshape(-1).tolist())
+        if key != self._last_key:  # the trial holds a command over several calls
+            pilot = thrust(self.thruster_inputs(command), cfg.thrust_curve, cfg.thrust_scale)  # = demand
+            self._last_key = key
+            self._last = (pilot, (self._alloc @ pilot).tolist(), float(np.abs(pilot).max()))
+        pilot, pilot_wrench, pilot_peak = self._last
+        d, body, model = self.data, self._body, self.model
+        xmat, qvel, xfrc = d.xmat[body], d.qvel, d.xfrc_applied[body]  # views
+        kp, kd, f_max = cfg.stabilize_kp, cfg.stabilize_kd, self._f_max
+        stabilize = cfg.stabilize
         s_roll, s_pitch = self._stab_peak
+        atan2, asin = math.atan2, math.asin
+        mj_step, matmul = mujoco.mj_step, np.matmul
+        force, moment = xfrc[:3], xfrc[3:]
+        # views of MuJoCo's buffers, made once: they follow every mj_step
+        rot = xmat.reshape(3, 3)
+        rot_t, lin_v, ang_v, up_row = rot.T, qvel[:3], qvel[3:6], xmat[6:9]
         torque = (0.0, 0.0)
         for _ in range(int(n_substeps)):
-            rot = d.xmat[body].reshape(3, 3)
-            nu = (rot.T @ d.qvel[:3]).tolist() + d.qvel[3:6].tolist()
+            nu = (rot_t @ lin_v).tolist() + ang_v.tolist()
+            up = up_row.tolist()  # third row of R: world up in body coordinates
             tau = pilot_wrench
-            if cfg.stabilize:
-                roll = math.atan2(rot[2, 1], rot[2, 2])
-                pitch = -math.asin(max(-1.0, min(1.0, float(rot[2, 0]))))
+            if stabilize:
+                roll = atan2(up[1], up[2])
+                pitch = -asin(max(-1.0, min(1.0, up[0])))
                 torque = (-kp * roll - kd * nu[3], -kp * pitch - kd * nu[4])
-                if pilot_peak + s_roll * abs(torque[0]) + s_pitch * abs(torque[1]) <= self._f_max:
+                if pilot_peak + s_roll * abs(torque[0]) + s_pitch * abs(torque[1]) <= f_max:
                     # B·pinv(B) = I: the hold adds exactly its roll and pitch torque
                     tau = pilot_wrench[:3] + [pilot_wrench[3] + torque[0],
                                               pilot_wrench[4] + torque[1], pilot_wrench[5]]
                 else:
-                    f = np.clip(pilot + self._stab @ np.array(torque), -self._f_max, self._f_max)
+                    f = np.clip(pilot + self._stab @ np.array(torque), -f_max, f_max)
                     tau = (self._alloc @ f).tolist()
-            w = hydro.wrench(nu, rot, tau)
-            d.xfrc_applied[body, :3] = rot @ w[:3]
-            d.xfrc_applied[body, 3:] = rot @ w[3:]
-            mujoco.mj_step(self.model, d)
+            w = np.array(wrench(nu, up, tau))
+            matmul(rot, w[:3], out=force)  # body → world, straight into xfrc_applied
+            matmul(rot, w[3:], out=moment)
+            mj_step(model, d)
         self._pilot, self._torque = pilot, torque
 
     @property
@@ -210,14 +223,15 @@ class Vehicle:
         n = d.ncon
         if n == 0:
             return False
-        g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
-        return bool(np.any(((g1 == self._hull) | (g2 == self._hull)) & (d.contact.dist[:n] <= 0.0)))
+        con, hull = d.contact, self._hull
+        return any((g1 == hull or g2 == hull) and dist <= 0.0
+                   for (g1, g2), dist in zip(con.geom[:n].tolist(), con.dist[:n].tolist(), strict=True))
 
     def state(self) -> VehicleState:
         """The current :class:`VehicleState`."""
         d = self.data
         rot = d.xmat[self._body].reshape(3, 3)
-        w, x, y, z = d.qpos[3:7]
+        w, x, y, z = d.qpos[3:7].tolist()
         omega_b = d.qvel[3:6].copy()
         v_w = d.qvel[:3].copy()
         return VehicleState(

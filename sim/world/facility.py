@@ -18,6 +18,7 @@ from scipy.spatial.transform import Rotation
 
 from nirsflow.io._atomic import atomic_path
 
+from . import kernels
 from .config import FacilityConfig
 from .layout import _HEADINGS, obstacles, plan_sections, structure
 from .primitives import (
@@ -72,6 +73,9 @@ class Facility:
         self._all = np.arange(len(primitives))
         self._cache: list[tuple[np.ndarray, np.ndarray, np.ndarray, float]] = []
         self._facing: dict[int, tuple] = {}  # id(candidate list) → prepared
+        #: Whether queries use the compiled kernels of :mod:`sim.world.kernels`
+        #: (when numba is installed); False forces the NumPy path (same results).
+        self.compiled_queries = True
 
     @property
     def bounds(self) -> np.ndarray:
@@ -175,6 +179,9 @@ class Facility:
         p to the solid's closest point lies within the cone cos⁻¹(cos_half_angle)
         around n (or p is inside it). This is what a face of the hull "sees"
         (:mod:`sim.haptics`); solids with a general rotation always count.
+        With numba installed (and ``compiled_queries``) one compiled pass
+        over all solids does it (:func:`sim.world.kernels.facing_min`, the
+        same bits as the NumPy path on the cached candidate lists).
 
         Parameters
         ----------
@@ -194,6 +201,11 @@ class Facility:
         nrm = np.asarray(normals, float)
         if pts.shape != nrm.shape or pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"points and normals must both be (m, 3), got {pts.shape}, {nrm.shape}")
+        if kernels.AVAILABLE and self.compiled_queries:
+            # one compiled pass over all solids, the same bits as the NumPy path below
+            return kernels.facing_min(np.ascontiguousarray(pts), np.ascontiguousarray(nrm),
+                                            cos_half_angle, reach, _PRUNE_MARGIN, _GROUP_CELL,
+                                            self._arrays)
         lo, hi = pts.min(0), pts.max(0)
         if np.any(hi - lo > _GROUP_CELL):
             raise ValueError("distance_facing takes a cluster of points (a vehicle's hull)")
@@ -246,7 +258,7 @@ class Facility:
         norm = np.linalg.norm(d, axis=1, keepdims=True)
         if np.any(norm == 0):
             raise ValueError("ray directions must be non-zero")
-        return ray_hits(o, d / norm, self._arrays, float(max_dist))
+        return ray_hits(o, d / norm, self._arrays, float(max_dist), compiled=self.compiled_queries)
 
     # ------------------------------------------------------------------ exports
     @cached_property

@@ -26,6 +26,8 @@ from typing import Literal
 
 import numpy as np
 
+from . import kernels
+
 Kind = Literal["box", "cylinder"]
 
 
@@ -96,6 +98,7 @@ class PrimitiveArrays:
     axis_aligned_box: np.ndarray = field(repr=False)  # [P] bool: box with identity rotation
     axis: np.ndarray = field(repr=False)  # [P] int: world axis of a cylinder (0, 1, 2), else -1
     fast_kind: np.ndarray = field(repr=False)  # [P] 0 aligned box, 1 axis cylinder, 2 rotated
+    packed: np.ndarray = field(repr=False)  # [P, 25] all of it for sim.world.kernels
 
     @classmethod
     def from_primitives(cls, prims: tuple[Primitive, ...]) -> PrimitiveArrays:
@@ -108,9 +111,11 @@ class PrimitiveArrays:
         local_z = np.abs(rot[:, :, 2])  # world components of each local z axis
         axis = np.where(~is_box & (local_z.max(axis=1) > 1 - 1e-12), local_z.argmax(axis=1), -1)
         fast = np.where(aligned, 0, np.where(axis >= 0, 1, 2))
-        return cls(is_box, np.stack([p.center for p in prims]), rot,
-                   np.stack([p.size for p in prims]), bounds[:, 0], bounds[:, 1], aligned,
-                   axis, fast)
+        center, size = np.stack([p.center for p in prims]), np.stack([p.size for p in prims])
+        packed = kernels.pack(fast, is_box, axis, center, size, rot, bounds[:, 0], bounds[:, 1],
+                              aligned)
+        return cls(is_box, center, rot, size, bounds[:, 0], bounds[:, 1], aligned, axis, fast,
+                   packed)
 
     def __len__(self) -> int:
         return len(self.is_box)
@@ -312,7 +317,7 @@ def aabb_distance(lo: np.ndarray, hi: np.ndarray, arr: PrimitiveArrays) -> np.nd
 
 
 def ray_hits(origins: np.ndarray, directions: np.ndarray, arr: PrimitiveArrays,
-             max_dist: float) -> np.ndarray:
+             max_dist: float, *, compiled: bool = True) -> np.ndarray:
     """Distance along each ray to the first solid it meets (``inf`` if none within ``max_dist``).
 
     Parameters
@@ -322,12 +327,24 @@ def ray_hits(origins: np.ndarray, directions: np.ndarray, arr: PrimitiveArrays,
     arr : PrimitiveArrays
     max_dist : float
         Longest distance that counts, m.
+    compiled : bool, default=True
+        Use the compiled broad phase of :mod:`sim.world.kernels` when numba is
+        installed (the same results, bit for bit).
 
     Returns
     -------
     ndarray of shape (M,)
         Hit distance, m; 0 for a ray that starts inside a solid.
     """
+    if kernels.AVAILABLE and compiled:
+        result, ray_i, prim_j = kernels.ray_broad_phase(
+            np.ascontiguousarray(origins, float), np.ascontiguousarray(directions, float), arr,
+            max_dist)
+        if ray_i.size:
+            t_hit = _narrow_phase(origins[ray_i], directions[ray_i], arr, prim_j)
+            t_hit[t_hit > max_dist] = np.inf
+            np.minimum.at(result, ray_i, t_hit)
+        return result
     # broad phase: slab test against every AABB, one axis at a time on [M, P] arrays
     t_near = np.zeros((len(origins), len(arr)))
     t_far = np.full((len(origins), len(arr)), float(max_dist))

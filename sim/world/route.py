@@ -81,7 +81,12 @@ class Route:
 
     def in_target(self, position) -> bool:
         """Whether a position (3,) lies inside the target zone."""
-        return bool(np.linalg.norm(np.asarray(position, float) - self.target_center) <= self.target_radius)
+        p = np.asarray(position, float)
+        r = self.target_radius
+        # quick reject (exact: the norm is at least each component's size), then the norm
+        if any(abs(a - b) > r for a, b in zip(p.tolist(), self.target_center.tolist(), strict=True)):
+            return False
+        return bool(np.linalg.norm(p - self.target_center) <= r)
 
     def to_dict(self) -> dict:
         """JSON-ready description (the MCAP ``route`` metadata)."""
