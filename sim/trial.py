@@ -177,7 +177,8 @@ def run_trial(
     )
     haptic_suit = spec.modality == "haptic"
     through = cfg.haptics.through_telemetry_delay
-    camera = DavsCamera(facility) if spec.modality == "exocentric" else None
+    camera = (DavsCamera(facility, config=cfg.exocentric_camera)
+              if spec.modality == "exocentric" else None)
 
     control: DelayLine[np.ndarray] = DelayLine(control_s, initial=np.zeros(4))
     telemetry: DelayLine[Telemetry] = DelayLine(telemetry_s)

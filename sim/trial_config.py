@@ -16,6 +16,7 @@ from nirsflow.config import StrictModel
 from .haptics import HapticConfig
 from .link import LinkConfig
 from .operator.config import OperatorConfig
+from .operator.davs_view import ExoCameraConfig
 from .vehicle import VehicleConfig
 from .world import FacilityConfig, load_facility_config, preset
 from .world.config import PRESETS
@@ -42,6 +43,9 @@ class TrialConfig(StrictModel):
     operator : OperatorConfig
     link : LinkConfig
         How the condition's delay is split over the control and telemetry links.
+    exocentric_camera : ExoCameraConfig
+        The exocentric modality's DAVS camera: the optimiser's weights and the
+        density of the map cloud it reasons over (:mod:`sim.operator.davs_view`).
     physics_hz : int, default=360
         Physics rate, Hz (≥ 200); a multiple of ``log_hz``, ``davs_hz`` and
         the operator's rate.
@@ -63,6 +67,7 @@ class TrialConfig(StrictModel):
     haptics: HapticConfig = Field(default_factory=HapticConfig)
     operator: OperatorConfig = Field(default_factory=OperatorConfig)
     link: LinkConfig = Field(default_factory=LinkConfig)
+    exocentric_camera: ExoCameraConfig = Field(default_factory=ExoCameraConfig)
     physics_hz: int = Field(360, ge=200)
     log_hz: int = Field(90, gt=0)
     davs_hz: int = Field(10, gt=0)

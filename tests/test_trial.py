@@ -151,7 +151,7 @@ SEEDS = (11, 12, 13)
 @pytest.fixture(scope="module")
 def sanity_runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("sanity")
-    out = {}
+    out = {"root": root}
     for modality, delay in (("egocentric", 0.0), ("egocentric", 1.0), ("haptic", 0.0)):
         out[modality, delay] = [
             run_trial(_spec(modality, delay, index=i, seed=s), config=SMALL, out=root / f"{modality}{delay}{s}.mcap")
@@ -170,7 +170,20 @@ def test_large_delay_costs_the_egocentric_operator(sanity_runs):
     assert all(s.complete for s in fast)
 
 
+def _near_wall_clearance(path) -> float:
+    """5th percentile of the logged minimum clearance over the trial, m."""
+    return float(np.percentile(np.asarray(read_trial_log(path).state.min_clearance, float), 5))
+
+
 def test_haptic_operator_keeps_more_clearance(sanity_runs):
-    ego = np.mean([s.mean_clearance_m for s in sanity_runs["egocentric", 0.0]])
-    hap = np.mean([s.mean_clearance_m for s in sanity_runs["haptic", 0.0]])
+    """Near the walls, where the suit speaks, the haptic operator stays farther off them.
+
+    The display is silent beyond d_thresh = 0.5 m, so the clearance it can change
+    is the one kept in passages and at obstacles: the 5th percentile of the
+    trial's minimum clearance (the mean over a trial is dominated by open
+    water, where both modalities fly the same).
+    """
+    root = sanity_runs["root"]
+    ego = np.mean([_near_wall_clearance(root / f"egocentric0.0{s}.mcap") for s in SEEDS])
+    hap = np.mean([_near_wall_clearance(root / f"haptic0.0{s}.mcap") for s in SEEDS])
     assert hap > ego

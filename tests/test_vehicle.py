@@ -38,9 +38,10 @@ def _run(vehicle: Vehicle, command, seconds: float) -> None:
         vehicle.step(command, vehicle.config.physics_hz // 90)
 
 
+@pytest.mark.parametrize("yaw_mode", ["rate", "manual"])
 @pytest.mark.parametrize(("axis", "command"), [(0, [0.6, 0, 0, 0]), (1, [0, 0.5, 0, 0])])
-def test_constant_thrust_reaches_analytic_steady_speed(axis, command):
-    v = Vehicle(None, NEUTRAL)
+def test_constant_thrust_reaches_analytic_steady_speed(axis, command, yaw_mode):
+    v = Vehicle(None, NEUTRAL.model_copy(update={"yaw_mode": yaw_mode}))
     force = float(_thrust_ref(v.thruster_inputs(command)) @ DIRECTIONS[:, axis])
     expected = _steady(CFG.linear_damping[axis], CFG.quadratic_damping[axis], force)
     _run(v, command, 12.0)
@@ -189,3 +190,83 @@ def test_centerline_follower_clears_the_narrow_passage():
         contacts.append(v.state().in_collision)
     assert s >= 21.5, "the pilot did not get through"
     assert not any(contacts)
+
+
+# --- yaw: ArduSub-style rate mode (default) and manual mode -----------------------------------
+
+def _yaw_rate_ref(cfg: VehicleConfig, command: float) -> float:
+    """The rate mode's specification: stick × full rate (ArduSub: stick × ACRO_YAW_P), rad/s."""
+    return command * cfg.max_yaw_rate_deg_s * math.pi / 180.0
+
+
+def _wrapped(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+@pytest.mark.parametrize("scale", [1.0, 1.7])
+@pytest.mark.parametrize(("surge", "yaw"), [(0.0, 0.2), (0.0, -0.45), (1.0, 0.2), (1.0, -0.35)])
+def test_rate_mode_yaw_command_reaches_commanded_rate(scale, surge, yaw):
+    cfg = VehicleConfig(thrust_scale=scale)
+    assert cfg.yaw_mode == "rate" and cfg.stabilize
+    v = Vehicle(None, cfg)
+    _run(v, [surge, 0, 0, yaw], 6.0)
+    rates = []
+    for _ in range(90):
+        v.step([surge, 0, 0, yaw], 4)
+        rates.append(v.state().angular_velocity[2])
+    assert np.mean(rates) == pytest.approx(_yaw_rate_ref(cfg, yaw), rel=0.02)
+    assert np.ptp(rates) < 0.01 * abs(_yaw_rate_ref(cfg, yaw))  # steady, not oscillating
+    if surge:
+        assert v.state().linear_velocity[:2] @ v.state().linear_velocity[:2] > 0.3**2  # still under way
+
+
+@pytest.mark.parametrize("command", [[1, -0.01, 0, 0], [1, 0.3, 0, 0], [0.5, -1, 0, 0]])
+def test_rate_mode_holds_heading_against_sway_and_surge(command):
+    # open loop these yaw off: the Munk moment (Y_v̇ ≠ X_u̇) and no linear yaw damping (N_r = 0)
+    drifts = {}
+    for mode in ("rate", "manual"):
+        v = Vehicle(None, VehicleConfig(thrust_scale=1.7, yaw_mode=mode))
+        v.reset([0, 0, 0], 0.7)
+        _run(v, command, 10.0)
+        drifts[mode] = abs(math.degrees(_wrapped(v.state().yaw - 0.7)))
+    assert drifts["rate"] < 2.0
+    assert drifts["manual"] > 20.0  # the disturbance is real
+
+
+def test_heading_captured_when_stick_returns_to_centre():
+    v = Vehicle(None, VehicleConfig(thrust_scale=1.7))
+    _run(v, [1, 0, 0, 0.3], 2.0)  # turning at 0.8 rad/s at full surge
+    released = v.state().yaw
+    _run(v, [1, 0, 0, 0], 1.0)
+    captured = v.state().yaw
+    # ArduSub: 250 ms to slow down, then the heading of that moment is held; the rate loop's
+    # time constant (I_z + N_ṙ)/kp = 0.05 s bounds the turn after release to ~0.8 × 0.3 rad
+    assert 0.0 < _wrapped(captured - released) < 0.8 * 0.3
+    _run(v, [1, 0, 0, 0], 10.0)
+    assert abs(math.degrees(_wrapped(v.state().yaw - captured))) < 2.0
+
+
+def test_rate_mode_saturates_at_the_thrusters_yaw_torque():
+    # weak thrusters: full stick asks 2.65 rad/s, the thrusters sustain less
+    cfg = VehicleConfig(thrust_scale=0.1)
+    v = Vehicle(None, cfg)
+    f_peak = 0.1 * float(_thrust_ref(np.linspace(0, 1, 20001)).max())
+    arm = (0.156 + 0.111) / math.sqrt(2)  # yaw arm of a 45° horizontal thruster, m
+    limit = math.sqrt(4 * f_peak * arm / CFG.quadratic_damping[5])  # N_r|r| r = N_max
+    assert limit < _yaw_rate_ref(cfg, 1.0)
+    _run(v, [0, 0, 0, 1.0], 8.0)
+    assert v.state().angular_velocity[2] == pytest.approx(limit, rel=0.01)
+    np.testing.assert_array_less(np.abs(v.thrust), f_peak + 1e-9)
+
+
+def test_manual_yaw_is_a_torque_balanced_by_quadratic_damping():
+    cfg = NEUTRAL.model_copy(update={"yaw_mode": "manual"})
+    v = Vehicle(None, cfg)
+    command = [0, 0, 0, 0.3]
+    moment = float(allocation_matrix()[5] @ _thrust_ref(v.thruster_inputs(command)))
+    _run(v, command, 10.0)
+    expected = _steady(CFG.linear_damping[5], CFG.quadratic_damping[5], moment)
+    assert v.state().angular_velocity[2] == pytest.approx(expected, rel=2e-3)
+    # and stabilize=False is manual too
+    v2 = Vehicle(None, NEUTRAL.model_copy(update={"stabilize": False}))
+    np.testing.assert_allclose(v2.thruster_inputs(command), v.thruster_inputs(command))

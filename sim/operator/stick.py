@@ -7,6 +7,14 @@ vehicle's own thruster mixing, T200 thrust curve and damping
 (:mod:`sim.vehicle`): at steady state the thrust on an axis balances
 d_lin·u + d_quad·u|u|. The operator inverts the table to choose a command
 for the speed it wants.
+
+Yaw depends on the vehicle's mode. In the stabilised yaw-rate mode
+(``VehicleConfig.yaw_mode = "rate"``, ArduSub STABILIZE / DEPTH HOLD) the
+stick commands a yaw rate, and the table holds the controller's steady
+state (:func:`sim.vehicle.yaw_control.steady_yaw_rate`: command × the full
+rate, outside the dead band, up to the rate the thrusters can sustain). In
+manual yaw (``yaw_mode = "manual"`` or ``stabilize = False``) the stick is
+a yaw torque and the table is the damping balance, as for the other axes.
 """
 
 from __future__ import annotations
@@ -55,18 +63,34 @@ def learn_stick_map(vehicle, *, n: int = 41) -> StickMap:
     Each axis is commanded alone; the thruster inputs come from the vehicle's
     own mixing (``Vehicle.thruster_inputs``), thrust from its T200 curve, and
     the steady speed solves the axis' damping balance
-    (``Hydrodynamics.steady_speed``).
+    (``Hydrodynamics.steady_speed``). In yaw-rate mode the yaw row is the
+    rate controller's steady state instead
+    (:func:`sim.vehicle.yaw_control.steady_yaw_rate`), and the grid gains the
+    dead band's edge (``yaw_deadband``), where the commanded rate starts.
+
+    Parameters
+    ----------
+    vehicle : sim.vehicle.Vehicle
+    n : int, default=41
+        Number of evenly spaced command magnitudes in [0, 1].
     """
     from ..vehicle import Hydrodynamics
     from ..vehicle.thrusters import allocation_matrix, thrust
+    from ..vehicle.yaw_control import steady_yaw_rate, uses_rate_mode
 
     cfg = vehicle.config
     hydro = Hydrodynamics.from_config(cfg)
     alloc = allocation_matrix()
+    rate_mode = uses_rate_mode(cfg)
     commands = np.linspace(0.0, 1.0, n)
-    speeds = np.zeros((4, n))
+    if rate_mode and 0.0 < cfg.yaw_deadband:
+        commands = np.unique(np.append(commands, cfg.yaw_deadband))
+    speeds = np.zeros((4, len(commands)))
     for a, w_axis in enumerate(_WRENCH_AXES):
         for j, c in enumerate(commands[1:], start=1):
+            if rate_mode and w_axis == 5:
+                speeds[a, j] = steady_yaw_rate(float(c), cfg)
+                continue
             cmd = np.zeros(4)
             cmd[a] = c
             force = alloc @ thrust(vehicle.thruster_inputs(cmd), cfg.thrust_curve, cfg.thrust_scale)

@@ -18,6 +18,8 @@ mirrored in y and z.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from nirsflow.config import StrictModel
@@ -66,6 +68,32 @@ class VehicleConfig(StrictModel):
         mode); the pilot commands surge, sway, heave and yaw only.
     stabilize_kp, stabilize_kd : float
         Gains of that hold: torque = −kp·angle − kd·rate (N·m/rad, N·m·s/rad).
+    yaw_mode : {"rate", "manual"}, default="rate"
+        With ``stabilize``: "rate" turns the yaw stick into a yaw-rate
+        command with heading hold when it is centred (ArduSub STABILIZE /
+        DEPTH HOLD, ``ArduSub/mode_stabilize.cpp``); "manual" passes it to
+        the thruster mix as a yaw torque (ArduSub MANUAL), as does
+        ``stabilize=False``. See :mod:`sim.vehicle.yaw_control`.
+    max_yaw_rate_deg_s : float, default=151.875
+        Yaw rate of a full yaw stick in rate mode, °/s: ArduSub's
+        ``get_pilot_desired_yaw_rate`` = stick (±4500 cdeg) × ``ACRO_YAW_P``
+        (default 3.375, ``ArduSub/config.h``), at joystick gain 1 (the
+        simulator's full stick is full thrust on every axis).
+    yaw_deadband : float, default=0.0
+        Stick magnitude treated as centred (then heading hold); the rest of
+        the range is rescaled to [0, 1] as ArduPilot's
+        ``pwm_to_angle_dz_trim`` does.
+    yaw_angle_p : float, default=4.5
+        Heading-error gain of the hold, 1/s: rate target = command rate +
+        ``yaw_angle_p`` × heading error (ArduPilot's angle-controller P,
+        ``AC_ATTITUDE_CONTROL_ANGLE_P`` = 4.5, ``AC_AttitudeControl.h``).
+    yaw_rate_kp : float, default=12.0
+        Rate gain, N·m·s/rad: yaw torque = kp × (rate target − r). With
+        I_z + N_ṙ = 0.592 kg·m² the hold is critically damped (ζ ≈ 1.06,
+        ω_n ≈ 9.5 rad/s) and the rate loop's time constant is 0.05 s.
+    yaw_error_max_deg : float, default=30.0
+        Largest heading error the hold keeps, °: beyond it the target is
+        dragged along (anti-windup while the thrusters saturate).
     friction : float, default=0.3
         Sliding friction of hull–facility contacts.
     hull_size : (3,) float, default=(0.457, 0.575, 0.254)
@@ -88,5 +116,11 @@ class VehicleConfig(StrictModel):
     stabilize: bool = True
     stabilize_kp: float = Field(15.0, ge=0)
     stabilize_kd: float = Field(3.0, ge=0)
+    yaw_mode: Literal["rate", "manual"] = "rate"
+    max_yaw_rate_deg_s: float = Field(151.875, gt=0)
+    yaw_deadband: float = Field(0.0, ge=0, lt=1)
+    yaw_angle_p: float = Field(4.5, ge=0)
+    yaw_rate_kp: float = Field(12.0, gt=0)
+    yaw_error_max_deg: float = Field(30.0, gt=0, le=180)
     friction: float = Field(0.3, ge=0)
     hull_size: Vec3 = (0.457, 0.575, 0.254)

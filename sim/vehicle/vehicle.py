@@ -21,6 +21,7 @@ from .thrusters import (
     mixing_matrix,
     thrust,
 )
+from .yaw_control import HOLD_CAPTURE_S, commanded_yaw_rate, uses_rate_mode
 
 
 @dataclass(frozen=True)
@@ -110,6 +111,11 @@ class Vehicle:
     Each physics step applies, through ``xfrc_applied``, the wrench of
     :class:`~sim.vehicle.hydrodynamics.Hydrodynamics` (thrusters, buoyancy and
     restoring moments, added mass, linear and quadratic damping).
+
+    With ``config.stabilize`` the thrusters also hold roll and pitch level,
+    and with ``config.yaw_mode == "rate"`` the yaw stick commands a yaw rate
+    with heading hold (:mod:`sim.vehicle.yaw_control`); those torques go
+    through the same allocation as the pilot's thrust and saturate with it.
     """
 
     def __init__(self, facility: Facility | None, config: VehicleConfig | None = None, *,
@@ -128,9 +134,13 @@ class Vehicle:
         self._f_max = max_thrust(cfg.thrust_curve, cfg.thrust_scale)
         self._mix = mixing_matrix(self._alloc, self._f_max)
         self._inverse = inverse_thrust_table(cfg.thrust_curve, cfg.thrust_scale)
-        self._stab = np.linalg.pinv(self._alloc)[:, 3:5]  # thrust (N) per N·m of roll, pitch
-        self._stab_peak = tuple(float(x) for x in np.abs(self._stab).max(axis=0))
-        self._pilot, self._torque = np.zeros(len(POSITIONS)), (0.0, 0.0)
+        self._rate_mode = uses_rate_mode(cfg)
+        self._stab3 = np.linalg.pinv(self._alloc)[:, 3:6]  # thrust (N) per N·m of roll, pitch, yaw
+        self._stab = self._stab3[:, :2]
+        self._stab_peak = tuple(float(x) for x in np.abs(self._stab3).max(axis=0))
+        self._pilot, self._torque = np.zeros(len(POSITIONS)), (0.0, 0.0, 0.0)
+        # yaw hold: heading to hold (rad), time of the last off-centre yaw stick (s)
+        self._yaw_target, self._yaw_input_t = 0.0, -math.inf
         self._last_key: tuple | None = None  # the last command step() was given, and its
         self._last: tuple = ()  # pilot thrusts, wrench and peak
         self.reset(np.zeros(3), 0.0)
@@ -151,13 +161,21 @@ class Vehicle:
         self.data.qpos[:3] = np.asarray(position, float)
         self.data.qpos[3:7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
         mujoco.mj_forward(self.model, self.data)
+        self._yaw_target, self._yaw_input_t = float(yaw), -math.inf
+        self._torque = (0.0, 0.0, 0.0)
 
     def thruster_inputs(self, command) -> np.ndarray:
-        """Normalised thruster inputs V (8,) for a pilot command (surge, sway, heave, yaw) ∈ [−1, 1]."""
+        """Normalised thruster inputs V (8,) for a pilot command (surge, sway, heave, yaw) ∈ [−1, 1].
+
+        The pilot's part only: in yaw-rate mode the yaw stick is a rate
+        command to the controller, not a torque, so it does not enter here.
+        """
         return inputs_for_thrust(self._pilot_thrust(command), self._inverse)
 
     def _pilot_thrust(self, command) -> np.ndarray:
         cmd = np.minimum(np.maximum(np.asarray(command, float), -1.0), 1.0)  # = np.clip, faster
+        if self._rate_mode:
+            cmd = cmd * np.array([1.0, 1.0, 1.0, 0.0])
         f = self._mix @ cmd
         peak = np.abs(f).max()
         return f * (self._f_max / peak) if peak > self._f_max else f
@@ -176,46 +194,71 @@ class Vehicle:
         key = tuple(np.asarray(command, float).reshape(-1).tolist())
         if key != self._last_key:  # the trial holds a command over several calls
             pilot = thrust(self.thruster_inputs(command), cfg.thrust_curve, cfg.thrust_scale)  # = demand
+            rate_cmd = commanded_yaw_rate(key[3], cfg) if self._rate_mode else 0.0
             self._last_key = key
-            self._last = (pilot, (self._alloc @ pilot).tolist(), float(np.abs(pilot).max()))
-        pilot, pilot_wrench, pilot_peak = self._last
+            self._last = (pilot, (self._alloc @ pilot).tolist(), float(np.abs(pilot).max()), rate_cmd)
+        pilot, pilot_wrench, pilot_peak, rate_cmd = self._last
         d, body, model = self.data, self._body, self.model
         xmat, qvel, xfrc = d.xmat[body], d.qvel, d.xfrc_applied[body]  # views
         kp, kd, f_max = cfg.stabilize_kp, cfg.stabilize_kd, self._f_max
-        stabilize = cfg.stabilize
-        s_roll, s_pitch = self._stab_peak
+        stabilize, rate_mode = cfg.stabilize, self._rate_mode
+        s_roll, s_pitch, s_yaw = self._stab_peak
+        # yaw hold (sim.vehicle.yaw_control): heading target, gains, limits
+        psi_t, input_t = self._yaw_target, self._yaw_input_t
+        k_ang, k_rate = cfg.yaw_angle_p, cfg.yaw_rate_kp
+        e_max, dt = math.radians(cfg.yaw_error_max_deg), self.dt
+        stab = self._stab3 if rate_mode else self._stab
+        two_pi, pi = 2.0 * math.pi, math.pi
+        t = float(d.time)
         atan2, asin = math.atan2, math.asin
         mj_step, matmul = mujoco.mj_step, np.matmul
         force, moment = xfrc[:3], xfrc[3:]
         # views of MuJoCo's buffers, made once: they follow every mj_step
         rot = xmat.reshape(3, 3)
-        rot_t, lin_v, ang_v, up_row = rot.T, qvel[:3], qvel[3:6], xmat[6:9]
-        torque = (0.0, 0.0)
+        rot_t, lin_v, ang_v = rot.T, qvel[:3], qvel[3:6]
+        torque = (0.0, 0.0, 0.0)
         for _ in range(int(n_substeps)):
             nu = (rot_t @ lin_v).tolist() + ang_v.tolist()
-            up = up_row.tolist()  # third row of R: world up in body coordinates
+            r_mat = xmat.tolist()
+            up = r_mat[6:9]  # third row of R: world up in body coordinates
             tau = pilot_wrench
             if stabilize:
                 roll = atan2(up[1], up[2])
                 pitch = -asin(max(-1.0, min(1.0, up[0])))
-                torque = (-kp * roll - kd * nu[3], -kp * pitch - kd * nu[4])
-                if pilot_peak + s_roll * abs(torque[0]) + s_pitch * abs(torque[1]) <= f_max:
-                    # B·pinv(B) = I: the hold adds exactly its roll and pitch torque
+                yaw_torque = 0.0
+                if rate_mode:
+                    psi = atan2(r_mat[3], r_mat[0])
+                    if rate_cmd != 0.0:  # stick off centre: the target follows the rate
+                        psi_t += rate_cmd * dt
+                        input_t = t
+                    elif t < input_t + HOLD_CAPTURE_S:  # centred: slow down, re-capture the heading
+                        psi_t = psi
+                    err = (psi_t - psi + pi) % two_pi - pi
+                    err = e_max if err > e_max else (-e_max if err < -e_max else err)
+                    psi_t = psi + err  # a target past the error limit is dragged along
+                    yaw_torque = k_rate * (rate_cmd + k_ang * err - nu[5])
+                torque = (-kp * roll - kd * nu[3], -kp * pitch - kd * nu[4], yaw_torque)
+                if pilot_peak + s_roll * abs(torque[0]) + s_pitch * abs(torque[1]) \
+                        + s_yaw * abs(yaw_torque) <= f_max:
+                    # B·pinv(B) = I: the holds add exactly their roll, pitch and yaw torque
                     tau = pilot_wrench[:3] + [pilot_wrench[3] + torque[0],
-                                              pilot_wrench[4] + torque[1], pilot_wrench[5]]
-                else:
-                    f = np.clip(pilot + self._stab @ np.array(torque), -f_max, f_max)
+                                              pilot_wrench[4] + torque[1], pilot_wrench[5] + yaw_torque]
+                else:  # saturated: clip each thruster, as the hardware would
+                    f = np.clip(pilot + stab @ np.array(torque if rate_mode else torque[:2]),
+                                -f_max, f_max)
                     tau = (self._alloc @ f).tolist()
             w = np.array(wrench(nu, up, tau))
             matmul(rot, w[:3], out=force)  # body → world, straight into xfrc_applied
             matmul(rot, w[3:], out=moment)
             mj_step(model, d)
+            t += dt
         self._pilot, self._torque = pilot, torque
+        self._yaw_target, self._yaw_input_t = psi_t, input_t
 
     @property
     def thrust(self) -> np.ndarray:
         """Thrust of each thruster during the last physics step, N, shape (8,)."""
-        return np.clip(self._pilot + self._stab @ np.array(self._torque), -self._f_max, self._f_max)
+        return np.clip(self._pilot + self._stab3 @ np.array(self._torque), -self._f_max, self._f_max)
 
     def in_collision(self) -> bool:
         """Whether the hull is in contact with the facility now."""
