@@ -1,4 +1,4 @@
-"""DAVS step (paper III-B): vectorised cost kernels vs the literal per-candidate loops.
+"""DAVS step (paper III-B): compiled and vectorised cost kernels vs the literal per-candidate loops.
 
 No library computes the DAVS cost, so the reference is ours and runs in the
 same process: ``sim.davs.reference`` evaluates J_occ and J_ent one candidate
@@ -9,7 +9,9 @@ floor, a wall and two pipes, all within the 3.4 m local radius, so every
 point enters both terms. BLAS is pinned to one thread (``threadpoolctl``) to
 measure one core. Printed per layout: best wall time and best CPU time of
 ``--repeat`` runs of ``DavsOptimizer.step`` and of the two loops, their ratio,
-and the largest difference between the two J. On a shared machine the CPU
+and the largest difference between the two J; and J through the NumPy
+(BLAS) path alone (``sim.davs.kernels`` off), whose bits the compiled
+kernels reproduce (``tests/test_davs_kernels.py``). On a shared machine the CPU
 time (``time.process_time``) is the steadier figure; the 10 Hz frame budget
 is 100 ms.
 
@@ -24,7 +26,14 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from sim.davs import DavsConfig, DavsOptimizer, candidate_costs, distance_cost, smoothness_cost
+from sim.davs import (
+    DavsConfig,
+    DavsOptimizer,
+    candidate_costs,
+    distance_cost,
+    kernels,
+    smoothness_cost,
+)
 from sim.davs.reference import entropy_reward_loop, occlusion_cost_loop
 
 
@@ -88,13 +97,22 @@ def main() -> None:
             w_fast, c_fast, fast = _best(
                 lambda cfg=cfg, c=candidates: candidate_costs(c, p_rov, points, previous, cfg).total,
                 args.repeat)
+            compiled, kernels.AVAILABLE = kernels.AVAILABLE, False
+            try:
+                _, c_numpy, numpy_total = _best(
+                    lambda cfg=cfg, c=candidates: candidate_costs(c, p_rov, points, previous, cfg).total,
+                    args.repeat)
+            finally:
+                kernels.AVAILABLE = compiled
+            same = "same bits" if numpy_total.tobytes() == fast.tobytes() else "DIFFERENT bits"
             w_loop, c_loop, loop = _best(
                 lambda cfg=cfg, c=candidates: _loop_costs(c, p_rov, points, previous, cfg),
                 max(1, args.repeat // 3))
             print(
                 f"{name}, {len(candidates)} candidates x {len(points)} points: "
                 f"step {w_step * 1e3:.1f} ms wall / {c_step * 1e3:.1f} ms CPU | "
-                f"vectorised J {c_fast * 1e3:.1f} ms CPU | loop J {w_loop * 1e3:.0f} ms wall / "
+                f"J {c_fast * 1e3:.1f} ms CPU (NumPy path {c_numpy * 1e3:.1f} ms, "
+                f"{c_numpy / c_fast:.1f}x, {same}) | loop J {w_loop * 1e3:.0f} ms wall / "
                 f"{c_loop * 1e3:.0f} ms CPU ({c_loop / c_fast:.0f}x CPU, {w_loop / w_fast:.0f}x wall)"
                 f" | max |dJ| {np.abs(fast - loop).max():.1e}"
             )

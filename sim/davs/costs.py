@@ -4,7 +4,9 @@ Shapes: C candidates, P points, B depth bins. Every function is pure and
 vectorised over candidates × points; the pair loops run in blocks of 255
 points so that the temporaries stay in cache and per-block counts fit a
 uint8 (:mod:`sim.davs.reference` holds the per-candidate loops these are
-tested against).
+tested against). Where numba is installed the pair loops of J_occ and J_ent
+run compiled (:mod:`sim.davs.kernels`), with the same counts as the NumPy
+path to the bit: a block the kernel cannot decide is recounted here.
 
 Both point terms work relative to the ROV: with q = p − p_rov,
 u = c − p_rov, L = |u| and the sight-line direction d = −u/L, the paper's
@@ -19,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels as _kernels
 from .config import DavsConfig
 
 __all__ = [
@@ -85,23 +88,41 @@ def occlusion_cost(candidates, p_rov, points, *, cylinder_radius: float) -> np.n
     """
     p, length, d = _sight_lines(candidates, p_rov)
     q = _array(points, "points", (None, 3)) - p
+    return _occlusion(length, d, q, np.einsum("ij,ij->i", q, q), cylinder_radius)
+
+
+def _occlusion(length, d, q, q2, cylinder_radius) -> np.ndarray:
+    """:func:`occlusion_cost` from the sight lines (L, d) and q = p − p_rov, |q|²."""
     n_total = len(q)
     out = np.zeros(len(d))
     if n_total == 0:
         return out
-    q2 = np.einsum("ij,ij->i", q, q)
     r2 = float(cylinder_radius) ** 2
     near = q2 <= length.max() ** 2 + r2      # farther points are off every segment
     q, q2 = q[near], q2[near] - r2
-    neg_len = -length[:, None]
-    for start in range(0, len(q), _BLOCK_POINTS):
+    neg_len = -length
+    if _kernels.AVAILABLE:
+        counts, undecided = _kernels.cylinder_counts_blocks(d, neg_len, q, q2, block=_BLOCK_POINTS)
+        out += counts
+        starts = np.flatnonzero(undecided) * _BLOCK_POINTS
+    else:
+        starts = range(0, len(q), _BLOCK_POINTS)
+    out += _cylinder_counts_numpy(d, neg_len, q, q2, starts)
+    return out / n_total
+
+
+def _cylinder_counts_numpy(d, neg_len, q, q2r, starts) -> np.ndarray:
+    """Occluding points per candidate, (C,), over the blocks of 255 points at ``starts`` (BLAS)."""
+    out = np.zeros(len(d))
+    neg_len = neg_len[:, None]
+    for start in starts:
         s = d @ q[start:start + _BLOCK_POINTS].T          # q·d = t − L, (C, n)
         hit = s <= 0.0                                   # t ≤ L
         hit &= s >= neg_len                              # t ≥ 0
         np.multiply(s, s, out=s)
-        hit &= s > q2[start:start + _BLOCK_POINTS]        # r² = |q|² − (q·d)² < r_cyl²
+        hit &= s > q2r[start:start + _BLOCK_POINTS]       # r² = |q|² − (q·d)² < r_cyl²
         out += np.add.reduce(hit.view(np.uint8), axis=1, dtype=np.uint8)
-    return out / n_total
+    return out
 
 
 def depth_histogram(candidates, p_rov, points, *, half_angle_deg: float, n_bins: int,
@@ -137,9 +158,13 @@ def depth_histogram(candidates, p_rov, points, *, half_angle_deg: float, n_bins:
         raise ValueError(f"half_angle_deg must lie in (0, 90), got {half_angle_deg}")
     p, length, d = _sight_lines(candidates, p_rov)
     q = _array(points, "points", (None, 3)) - p
+    return _histogram(length, d, q, np.einsum("ij,ij->i", q, q), half_angle_deg, n_bins, depth_max)
+
+
+def _histogram(length, d, q, q2, half_angle_deg, n_bins, depth_max) -> np.ndarray:
+    """:func:`depth_histogram` from the sight lines (L, d) and q = p − p_rov, |q|²."""
     n_cand = len(d)
     cos2 = math.cos(math.radians(half_angle_deg)) ** 2
-    q2 = np.einsum("ij,ij->i", q, q)
     near = q2 <= (length.max() + depth_max / math.sqrt(cos2)) ** 2   # |p − c| ≤ depth_max/cos θ
     q, q2 = q[near], q2[near]
     # Per pair (point-major, (n, C)), two products give everything without broadcasting:
@@ -149,6 +174,22 @@ def depth_histogram(candidates, p_rov, points, *, half_angle_deg: float, n_bins:
     depth_rhs = np.vstack([d.T, length])                                        # (4, C)
     cone_rhs = cos2 * np.vstack([2.0 * length * d.T, length**2, np.ones(n_cand)])  # (5, C)
     edges = np.arange(1, n_bins) * (depth_max / n_bins)
+    if _kernels.AVAILABLE and n_bins <= _kernels.MAX_BINS:
+        counts, undecided = _kernels.cone_histogram_blocks(d, length, cone_rhs, q, q2, depth_max / n_bins,
+                                                           n_bins, depth_max, block=_BLOCK_POINTS)
+        starts = np.flatnonzero(undecided) * _BLOCK_POINTS
+        if len(starts):
+            counts += _cone_histogram_numpy(q, q2, depth_rhs, cone_rhs, edges, depth_max, starts)
+        # the NumPy path's memory layout ((B, C) rows, transposed): J_ent's sums over
+        # the bins then add in the same order, to the bit
+        return counts.T.copy().T
+    return _cone_histogram_numpy(q, q2, depth_rhs, cone_rhs, edges, depth_max,
+                                 range(0, len(q), _BLOCK_POINTS))
+
+
+def _cone_histogram_numpy(q, q2, depth_rhs, cone_rhs, edges, depth_max, starts) -> np.ndarray:
+    """Depth-bin counts (C, B) over the blocks of 255 points at ``starts`` (BLAS products)."""
+    n_cand, n_bins = depth_rhs.shape[1], len(edges) + 1
     # Work buffers reused by every block (fresh 400 kB arrays per block cost page faults),
     # and per-edge uint8 tallies added elementwise, summed over the rows every 255 blocks.
     lhs = np.ones((_BLOCK_POINTS, 5))
@@ -156,7 +197,7 @@ def depth_histogram(candidates, p_rov, points, *, half_angle_deg: float, n_bins:
     inside_buf, flag_buf = np.empty((2, _BLOCK_POINTS, n_cand), dtype=bool)
     tally = np.zeros((n_bins, _BLOCK_POINTS, n_cand), dtype=np.uint8)   # t > 0, t ≥ edge k
     cumulative = np.zeros((n_bins + 1, n_cand), dtype=np.int64)          # same, over all points
-    for i, start in enumerate(range(0, len(q), _BLOCK_POINTS)):
+    for i, start in enumerate(starts):
         n = min(_BLOCK_POINTS, len(q) - start)
         lhs[:n, :3] = q[start:start + n]
         lhs[:n, 4] = q2[start:start + n]
@@ -258,11 +299,18 @@ def candidate_costs(candidates, p_rov, points, previous, config: DavsConfig) -> 
         c_final(t−1); None on the first step (J_smooth = 0).
     config : DavsConfig
     """
-    occ = occlusion_cost(candidates, p_rov, points, cylinder_radius=config.cylinder_radius)
-    ent = entropy_reward(candidates, p_rov, points, half_angle_deg=config.cone_half_angle_deg,
-                         n_bins=config.depth_bins, depth_max=config.depth_max)
+    if not 0.0 < config.cone_half_angle_deg < 90.0:
+        raise ValueError(f"half_angle_deg must lie in (0, 90), got {config.cone_half_angle_deg}")
+    # the sight lines, q = p − p_rov and |q|² once for both point terms (the same
+    # expressions as the public functions, so the same numbers)
+    p, length, d = _sight_lines(candidates, p_rov)
+    q = _array(points, "points", (None, 3)) - p
+    q2 = np.einsum("ij,ij->i", q, q)
+    occ = _occlusion(length, d, q, q2, config.cylinder_radius)
+    ent = normalised_entropy(_histogram(length, d, q, q2, config.cone_half_angle_deg,
+                                        config.depth_bins, config.depth_max))
     smooth = smoothness_cost(candidates, previous, radius=config.radius)
-    dist = distance_cost(candidates, p_rov, radius=config.radius)
+    dist = ((length - config.radius) / config.radius) ** 2     # distance_cost: L = |c − p_rov|
     total = total_cost(occ, ent, smooth, dist, alpha=config.alpha, beta=config.beta,
                        gamma=config.gamma, delta=config.delta)
     return CandidateCosts(occ, ent, smooth, dist, total)

@@ -17,21 +17,23 @@ have mapped (:func:`sample_map_points`): near the route, on the water side
 of the solids (not faces buried inside overlapping solids), and in sight of
 the route (not the outer faces of the facility's walls, nor the floor and
 roof slabs outside the corridors). The points sit in a k-d tree
-(:class:`scipy.spatial.cKDTree`), so the local cloud — the points within
-DAVS's ``local_radius`` of the ROV — comes out in ~0.2 ms (:class:`MapCloud`).
+(:class:`scipy.spatial.cKDTree`); the local cloud — the points within
+DAVS's ``local_radius`` of the ROV — is a compiled scan of the map
+(:func:`sim.davs.kernels.ball_indices`, ~0.07 ms) that asks the tree
+whenever a point lies on the sphere to within rounding (:class:`MapCloud`).
 
-Density. A DAVS step costs ~1.3 ms plus ~1 µs per local point with the
-default 192 candidates on this project's machine, and the trial gives the
-viewpoint ≤ 3 ms per frame (30 ms per simulated second at 10 Hz, out of the
-~50 ms a simulated second has at 20× real time). The mapped surface within
-3.4 m of the ROV is ~70–80 m² on the preset facilities, so 16 points per m²
-of mesh (a spacing of ~0.25 m) gives ~1,200–1,800 local points and a frame
-(query + step) of ~2.6–2.9 ms CPU (``benchmarks/bench_davs_view.py``); the
+Density. With the compiled cost kernels (:mod:`sim.davs.kernels`) a DAVS
+step costs ~1 ms CPU with the default 192 candidates and ~1,240 local
+points on this project's machine (it was ~2.6–2.9 ms with the NumPy path);
+the trial's budget is 3 ms per frame (30 ms per simulated second at 10 Hz).
+The mapped surface within 3.4 m of the ROV is ~70–80 m² on the preset
+facilities, so 16 points per m² of mesh (a spacing of ~0.25 m) gives
+~1,200–1,800 local points (``benchmarks/bench_davs_view.py``); the
 spacing is below the 0.3 m radius of J_occ's sight-line cylinder, so a wall
 the cylinder crosses holds ~4.5 points on average. Where more than
 ``max_local_points`` fall within the radius (a cluttered room), the first
 ones in the map's stored (random) order are kept: a deterministic uniform
-subsample, so a frame never costs much more than ~4 ms.
+subsample, so a frame never costs much more than ~2 ms.
 
 The occlusion weight of the trial's camera is α = 100, not the paper's 1:
 see :data:`OCCLUSION_WEIGHT`.
@@ -52,6 +54,8 @@ from scipy.spatial import cKDTree
 from nirsflow.config import StrictModel
 
 from ..davs import DavsConfig, DavsOptimizer, Viewpoint
+from ..davs import kernels as davs_kernels
+from ..world import kernels as world_kernels
 from ..world.primitives import PrimitiveArrays, ray_hits
 from .centerline import Centerline
 
@@ -66,6 +70,7 @@ _SIGHT_TOL_M = 0.05  # slack of the "in sight of the route" ray test, m
 _ROUTE_STEP_M = 0.25  # spacing of the route points the sight test starts from, m
 _ROUTE_VIEWS_M = (0.0, -1.0, 1.0)  # the nearest route point and those 1 m before and after it
 _GROUP_STEPS = 8  # route points per batch of the sight test (2 m of route)
+_SIGHT_CHUNK = 2048  # rays per call of the compiled sight test
 _CACHE_SIZE = 2  # map clouds kept per process (trials of a study share their facility)
 
 
@@ -197,12 +202,24 @@ class _SightTest:
         self.prims = tuple(facility.primitives)
         boxes = np.stack([p.aabb() for p in self.prims])  # (S, 2, 3)
         self.lo, self.hi = boxes[:, 0], boxes[:, 1]
+        self.all = PrimitiveArrays.from_primitives(self.prims) if world_kernels.AVAILABLE else None
 
     def __call__(self, origins: np.ndarray, targets: np.ndarray, *, group: np.ndarray) -> np.ndarray:
         out = np.zeros(len(origins), dtype=bool)
         to = targets - origins
         dist = np.linalg.norm(to, axis=1)
         out[dist < 1e-9] = True
+        if self.all is not None:
+            # the compiled broad phase takes every ray against every solid at once; a solid
+            # outside a batch's box fails its slab test, and a hit beyond a ray's own target
+            # (any max_dist past it) leaves the ray seeing it: the same answer as by batches
+            todo = np.flatnonzero(dist >= 1e-9)
+            for start in range(0, len(todo), _SIGHT_CHUNK):   # chunks: the kernel's pair buffers stay small
+                sel = todo[start:start + _SIGHT_CHUNK]
+                d = dist[sel]
+                hit = ray_hits(origins[sel], to[sel] / d[:, None], self.all, float(d.max()) + 1.0)
+                out[sel] = hit >= d - _SIGHT_TOL_M
+            return out
         for g in np.unique(group):
             sel = np.flatnonzero((group == g) & (dist >= 1e-9))
             if len(sel) == 0:
@@ -271,7 +288,13 @@ class MapCloud:
             idx = np.arange(len(self.points))
         else:
             c = np.asarray(centre, dtype=float).reshape(3)
-            idx = np.asarray(self._tree.query_ball_point(c, float(radius), return_sorted=True), dtype=np.intp)
+            idx = None
+            if davs_kernels.AVAILABLE:  # a compiled scan, the tree only near the sphere
+                n_max = len(self.points) if max_points is None else max_points
+                idx = davs_kernels.ball_indices(self.points, c, float(radius), n_max)
+            if idx is None:
+                idx = np.asarray(self._tree.query_ball_point(c, float(radius), return_sorted=True),
+                                 dtype=np.intp)
         if max_points is not None:
             idx = idx[:max_points]
         return self.points[idx]

@@ -250,10 +250,18 @@ def camera_sees(
     at_eye = dist < 1e-9
     dirs = np.where(at_eye[:, None], fwd, to / np.where(at_eye, 1.0, dist)[:, None])
     in_cone = at_eye | (dirs @ fwd >= cos_half_angle)
-    hit = np.asarray(
-        raycaster.raycast(np.broadcast_to(eye, pts.shape), dirs, float(dist.max()) + tol_m), dtype=float
-    )
-    return in_cone & (hit >= dist - tol_m)
+    # Only the targets in the cone need a ray (a target at the eye is seen: the ray
+    # cast gives ≥ 0 > −tol). A ray's first hit does not depend on the other rays, and
+    # a shorter max_dist, still past each cast target by tol_m, leaves every answer as is.
+    cast = np.flatnonzero(in_cone & ~at_eye)
+    seen = in_cone.copy()
+    if len(cast):
+        hit = np.asarray(
+            raycaster.raycast(np.broadcast_to(eye, (len(cast), 3)), dirs[cast], float(dist[cast].max()) + tol_m),
+            dtype=float,
+        )
+        seen[cast] = hit >= dist[cast] - tol_m
+    return seen
 
 
 def hidden_margin_axes(hits_body: np.ndarray, seen: np.ndarray, half_extents: np.ndarray) -> np.ndarray:
@@ -278,6 +286,37 @@ def hidden_margin_axes(hits_body: np.ndarray, seen: np.ndarray, half_extents: np
     ndarray of shape (8,), bool
         One flag per margin, in the order of :data:`MARGIN_AXES`.
     """
+    # margins_from_hits of all the points and of the seen ones, in one pass over the
+    # groups (the same expressions, so the same numbers; a min is exact)
     hits = np.asarray(hits_body, dtype=float)
-    seen_hits = np.where(np.asarray(seen, dtype=bool)[:, None], hits, np.nan)
-    return margins_from_hits(hits, half_extents) < margins_from_hits(seen_hits, half_extents)
+    finite = np.all(np.isfinite(hits), axis=1)
+    h = hits[finite]
+    seen_h = np.asarray(seen, dtype=bool)[finite]
+    out = np.zeros(8, dtype=bool)
+    if h.size == 0:
+        return out
+    ex, ey, ez = half_extents
+    ax, ay, az = np.abs(h[:, 0]), np.abs(h[:, 1]), np.abs(h[:, 2])
+    in_y, in_z = ay < ey + _PAD_M, az < ez + _PAD_M
+    along = ax < ex + _SIDE_REACH_M
+    gap_x, gap_y, gap_z = ax - ex, ay - ey, az - ez
+    front = (h[:, 0] > 0) & in_y & in_z
+    groups = [
+        (front, gap_x),
+        ((h[:, 0] < 0) & in_y & in_z, gap_x),
+        ((h[:, 1] > 0) & ~in_y & in_z & along, gap_y),
+        ((h[:, 1] < 0) & ~in_y & in_z & along, gap_y),
+        ((h[:, 2] > 0) & ~in_z & in_y & along, gap_z),
+        ((h[:, 2] < 0) & ~in_z & in_y & along, gap_z),
+        (front & (h[:, 1] >= 0), gap_x),
+        (front & (h[:, 1] < 0), gap_x),
+    ]
+    for k, (mask, gap) in enumerate(groups):
+        if not mask.any():
+            continue                                  # inf from both: not hidden
+        mask_seen = mask & seen_h
+        if not mask_seen.any():
+            out[k] = True                             # a finite margin against inf
+            continue
+        out[k] = max(float(gap[mask].min()), 0.0) < max(float(gap[mask_seen].min()), 0.0)
+    return out
