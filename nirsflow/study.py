@@ -190,8 +190,27 @@ def assemble_measures(trials: pd.DataFrame, roi: pd.DataFrame) -> pd.DataFrame:
     return df.reset_index(drop=True)
 
 
+_BLAS_LIMIT = None  # kept alive in each worker: threadpoolctl restores the limits when it is dropped
+
+
+def _limit_blas(n_threads: int) -> None:
+    """Worker initialiser: at most ``n_threads`` BLAS/OpenMP threads in this process.
+
+    ``workers`` processes each running BLAS on every core oversubscribe the
+    machine; on 2 cores with 2 workers the AR-IRLS GLM runs ~1.8× faster with
+    one thread per worker.
+    """
+    global _BLAS_LIMIT
+    from threadpoolctl import threadpool_limits
+
+    _BLAS_LIMIT = threadpool_limits(limits=n_threads)
+
+
 def _map(fn, items: Sequence, *, workers: int, desc: str, progress: bool) -> list:
-    """``[fn(x) for x in items]``, over ``workers`` processes, results in input order."""
+    """``[fn(x) for x in items]``, over ``workers`` processes, results in input order.
+
+    Each worker process gets ``max(1, cores // workers)`` BLAS threads.
+    """
     bar = tqdm(total=len(items), desc=desc, unit="participant", disable=not progress)
     try:
         if workers <= 1 or len(items) <= 1:
@@ -201,7 +220,9 @@ def _map(fn, items: Sequence, *, workers: int, desc: str, progress: bool) -> lis
                 bar.update()
             return out
         results: dict[int, object] = {}
-        with cf.ProcessPoolExecutor(max_workers=min(workers, len(items))) as pool:
+        n = min(workers, len(items))
+        blas = max(1, (os.cpu_count() or 1) // n)
+        with cf.ProcessPoolExecutor(max_workers=n, initializer=_limit_blas, initargs=(blas,)) as pool:
             futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
             for fut in cf.as_completed(futures):
                 results[futures[fut]] = fut.result()
