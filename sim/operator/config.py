@@ -189,14 +189,24 @@ class OperatorConfig(StrictModel):
         operator moves and waits in tight places (Ferrell 1965), s; 0.75:
         of the study's delays, only 1.0 s.
     move_and_wait_margin_m : float
-        Judged margin under which a place counts as tight, m.
+        Judged margin (caution 1) under which a place counts as tight, m —
+        unless the surface is previewed: in the view (the onboard camera sees
+        ahead only; the DAVS camera wherever it is not hidden) with the route
+        beyond it visible over the distance covered in one loop latency; the
+        operator then plans through it instead of stopping to look
+        (``SyntheticOperator.update``).
     settle_s : float
         Extra wait after a move, beyond the transmission round trip, s.
     yaw_rate_feedback : float
         Gain on (wanted − seen) yaw rate added to the wanted yaw rate before
         the stick map, like the surge speed feedback (0: none); 0.3 keeps
         the rate loop (gain ≈ 2 × 0.3 rad/s through the stick map near 0) inside
-        the phase margin at the 1.3 s latency of the 1.0 s condition.
+        the phase margin at the 1.3 s latency of the 1.0 s condition. Kept
+        with the vehicle's yaw-rate mode: the rate reached still lags and
+        differs from the stick map's steady value, and without the feedback
+        every 1.0 s cell was slower (participants 1–2: 158 → 165 s
+        egocentric, 168 → 181 s haptic, 170 → 179 s exocentric) with a larger
+        RMSE (0.26 → 0.28 m); docs/simulator-trial.md, "Calibration status".
     """
 
     rate_hz: float = Field(30.0, gt=0.0)

@@ -16,7 +16,8 @@ One update per operator tick (``OperatorConfig.rate_hz``):
    push away from walls judged closer than the wanted margin (and from
    actuators that buzz); yaw-rate feedback on the seen yaw rate; speed from perceived risk (v·τ ≤ visible margin,
    slower in turns and where the route ahead is hidden); move-and-wait in
-   tight places under large delay; neuromuscular lag and signal-dependent
+   tight places under large delay, unless the tight surface and the route
+   beyond it are in view (previewed); neuromuscular lag and signal-dependent
    motor noise.
 
 Commands are normalised (surge, sway, heave, yaw) ∈ [−1, 1], body frame
@@ -321,6 +322,18 @@ class SyntheticOperator:
         self.last_preview_m = preview
         return margins, preview
 
+    def _axis_seen(self, axis: int) -> bool:
+        """Whether the surface setting margin ``axis`` (front 0, left 2, right 3) is in view.
+
+        In the view's field of view (the onboard camera's 80° sees ahead, not
+        beside) and, for the exocentric view, not hidden from the DAVS camera
+        in the last frame judged.
+        """
+        if self.modality == "exocentric":
+            return not bool(self.last_hidden[axis])
+        az = 0.0 if axis == 0 else 90.0
+        return az <= self.view.hfov_deg / 2
+
     # --- the update ------------------------------------------------------------------
 
     def update(
@@ -443,16 +456,25 @@ class SyntheticOperator:
         self.last_speed, self.last_heading_err = speed, heading_err
         surge_fb = 0.5 * (speed - float(tel.linear_velocity @ np.array([cy, sy, 0.0])))
         yaw_rate = wc * heading_err
-        # rate feedback on the yaw rate seen, as for surge: the vehicle's yaw has no linear
-        # damping, so for small corrections the stick drives a yaw acceleration (K/s²), which
-        # the operator damps by watching the image turn (McRuer & Jex 1967: lead for K/s²)
+        # rate feedback on the yaw rate seen, as for surge: the rate the vehicle's yaw-rate
+        # mode reaches lags and differs from the stick map's steady value; watching the image
+        # turn, the operator closes that gap (measured to help at 1.0 s: OperatorConfig)
         yaw_rate = yaw_rate + self.cfg.yaw_rate_feedback * (yaw_rate - tel.yaw_rate)
 
-        # tight: a wall beside or ahead closer than the move-and-wait margin (depth is held)
-        side_m = min(float(margins[2]), float(margins[3]), front_m - self.cfg.stop_margin_m)
-        if self.haptic is not None and felt is not None:
-            side_m = min(side_m, float(clearance.min()))
-        tight = side_m < self.cfg.move_and_wait_margin_m * self.traits.caution
+        # tight: a wall beside or ahead closer than the move-and-wait margin (depth is held).
+        # Move-and-wait answers a move whose result cannot be foreseen (Ferrell 1965); a
+        # tight surface that the view shows (in its field of view and, for the DAVS camera,
+        # not hidden from it), with the route beyond it in view over the distance covered in
+        # one loop latency, is previewed: the operator plans through it at the risk-limited
+        # speeds instead of stopping to look. A felt actuator shows no geometry.
+        tight_lim = self.cfg.move_and_wait_margin_m * self.traits.caution
+        route_seen = preview_visible_m >= max(self.last_speed, 0.0) * self.latency_s
+        tight = False
+        for axis, m_axis in ((0, front_m - self.cfg.stop_margin_m), (2, margins[2]), (3, margins[3])):
+            if m_axis < tight_lim and not (route_seen and self._axis_seen(axis)):
+                tight = True
+        if self.haptic is not None and felt is not None and float(clearance.min()) < tight_lim:
+            tight = True
         phase = self._mw.update(t_ns * 1e-9, tight=tight)
         self.last_phase = phase
         cmd = self.stick.command_for(np.array([speed + surge_fb, v_body[1], v_body[2], yaw_rate]))
