@@ -163,24 +163,34 @@ def margins_from_hits(hits_body: np.ndarray, half_extents: np.ndarray) -> np.nda
     out = np.full(8, np.inf)
     if h.size == 0:
         return out
+    for k, (mask, gap) in enumerate(_margin_groups(h, half_extents)):
+        if mask.any():
+            out[k] = max(float(gap[mask].min()), 0.0)
+    return out
+
+
+def _margin_groups(h: np.ndarray, half_extents) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per margin (front, back, left, right, up, down, front-left, front-right): (mask, gap).
+
+    ``h`` (n, 3): finite surface points, body frame; ``mask`` (n,) says which
+    points set that margin, ``gap`` (n,) their distance beyond the box face.
+    """
     ex, ey, ez = half_extents
     ax, ay, az = np.abs(h[:, 0]), np.abs(h[:, 1]), np.abs(h[:, 2])
     in_y, in_z = ay < ey + _PAD_M, az < ez + _PAD_M
     along = ax < ex + _SIDE_REACH_M
-    groups = [
-        ((h[:, 0] > 0) & in_y & in_z, ax - ex),
-        ((h[:, 0] < 0) & in_y & in_z, ax - ex),
-        ((h[:, 1] > 0) & ~in_y & in_z & along, ay - ey),
-        ((h[:, 1] < 0) & ~in_y & in_z & along, ay - ey),
-        ((h[:, 2] > 0) & ~in_z & in_y & along, az - ez),
-        ((h[:, 2] < 0) & ~in_z & in_y & along, az - ez),
-        ((h[:, 0] > 0) & in_y & in_z & (h[:, 1] >= 0), ax - ex),
-        ((h[:, 0] > 0) & in_y & in_z & (h[:, 1] < 0), ax - ex),
+    gap_x, gap_y, gap_z = ax - ex, ay - ey, az - ez
+    front = (h[:, 0] > 0) & in_y & in_z
+    return [
+        (front, gap_x),
+        ((h[:, 0] < 0) & in_y & in_z, gap_x),
+        ((h[:, 1] > 0) & ~in_y & in_z & along, gap_y),
+        ((h[:, 1] < 0) & ~in_y & in_z & along, gap_y),
+        ((h[:, 2] > 0) & ~in_z & in_y & along, gap_z),
+        ((h[:, 2] < 0) & ~in_z & in_y & along, gap_z),
+        (front & (h[:, 1] >= 0), gap_x),
+        (front & (h[:, 1] < 0), gap_x),
     ]
-    for k, (mask, gap) in enumerate(groups):
-        if mask.any():
-            out[k] = max(float(gap[mask].min()), 0.0)
-    return out
 
 
 def clearance_from_intensity(
@@ -295,23 +305,7 @@ def hidden_margin_axes(hits_body: np.ndarray, seen: np.ndarray, half_extents: np
     out = np.zeros(8, dtype=bool)
     if h.size == 0:
         return out
-    ex, ey, ez = half_extents
-    ax, ay, az = np.abs(h[:, 0]), np.abs(h[:, 1]), np.abs(h[:, 2])
-    in_y, in_z = ay < ey + _PAD_M, az < ez + _PAD_M
-    along = ax < ex + _SIDE_REACH_M
-    gap_x, gap_y, gap_z = ax - ex, ay - ey, az - ez
-    front = (h[:, 0] > 0) & in_y & in_z
-    groups = [
-        (front, gap_x),
-        ((h[:, 0] < 0) & in_y & in_z, gap_x),
-        ((h[:, 1] > 0) & ~in_y & in_z & along, gap_y),
-        ((h[:, 1] < 0) & ~in_y & in_z & along, gap_y),
-        ((h[:, 2] > 0) & ~in_z & in_y & along, gap_z),
-        ((h[:, 2] < 0) & ~in_z & in_y & along, gap_z),
-        (front & (h[:, 1] >= 0), gap_x),
-        (front & (h[:, 1] < 0), gap_x),
-    ]
-    for k, (mask, gap) in enumerate(groups):
+    for k, (mask, gap) in enumerate(_margin_groups(h, half_extents)):
         if not mask.any():
             continue                                  # inf from both: not hidden
         mask_seen = mask & seen_h
