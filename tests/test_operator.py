@@ -306,3 +306,47 @@ def test_centerline_points_at_matches_point_at():
     line = Centerline([[0, 0, 0], [3, 0, 0], [3, 4, 0]])
     s = np.array([-1.0, 0.0, 2.5, 3.0, 5.0, 9.0])
     assert_allclose(line.points_at(s), [line.point_at(v) for v in s])
+
+
+def _phases_down_a_corridor(modality, *, round_trip_s, walls, camera_offset=None, seed=0):
+    """Share of operator ticks in "wait" and outside "continuous" over 6 s of telemetry.
+
+    The telemetry is scripted (the vehicle glides along the corridor's axis at
+    0.5 m/s), so only the operator's judgement of the place decides the phase;
+    ``camera_offset``: where the exocentric camera sits relative to the vehicle
+    (world frame), looking along +x.
+    """
+    cfg = OperatorConfig()
+    op = SyntheticOperator(
+        modality, Corridor(w=walls, h=0.5, length=22.0), Centerline([[0, 0, 0], [20, 0, 0]]),
+        target_center=[20, 0, 0], config=cfg, traits=OperatorTraits(),
+        rng=np.random.default_rng(seed), round_trip_s=round_trip_s, half_extents=HALF,
+        camera_offset=[0.2, 0, 0],
+    )
+    dt, phases = 1 / cfg.rate_hz, []
+    for k in range(int(6.0 / dt)):
+        t_ns = round(k * dt * 1e9)
+        pos = np.array([2.0 + 0.5 * k * dt, 0.0, 0.0])
+        tel = Telemetry(t_ns, pos, np.array([0.0, 0, 0, 1]), np.array([0.5, 0, 0]), 0.0, False, np.zeros(8))
+        if camera_offset is not None and k % 3 == 0:  # 10 Hz camera frames
+            op.see_viewpoint(t_ns, position=pos + np.asarray(camera_offset), rotation=np.eye(3),
+                             half_angle_deg=60.0)
+        op.update(t_ns, tel, None)
+        phases.append(op.last_phase)
+    return np.mean([p == "wait" for p in phases]), np.mean([p != "continuous" for p in phases])
+
+
+def test_move_and_wait_only_where_the_tight_place_is_not_in_view():
+    # 0.21 m a side, judged at 0.74 × (Renner 2013): under the 0.2 m move-and-wait margin
+    tight = dict(round_trip_s=1.0, walls=0.5)
+    # the onboard camera's 80° shows no side wall: stop, look, move (Ferrell 1965)
+    wait, not_continuous = _phases_down_a_corridor("egocentric", **tight)
+    assert wait > 0.3 and not_continuous > 0.9
+    # the DAVS camera 1 m behind sees both walls and the route past them: plan through
+    assert _phases_down_a_corridor("exocentric", camera_offset=(-1.0, 0, 0), **tight) == (0.0, 0.0)
+    # the camera outside the wall (every sight line blocked) sees nothing: as egocentric
+    wait, not_continuous = _phases_down_a_corridor("exocentric", camera_offset=(0, 2.0, 0), **tight)
+    assert wait > 0.3 and not_continuous > 0.9
+    # below a 0.75 s round trip, or where the place is not tight, control stays continuous
+    assert _phases_down_a_corridor("egocentric", round_trip_s=0.5, walls=0.5) == (0.0, 0.0)
+    assert _phases_down_a_corridor("egocentric", round_trip_s=1.0, walls=0.8) == (0.0, 0.0)
