@@ -11,7 +11,6 @@ import hashlib
 import json
 import tomllib
 from collections import Counter
-from dataclasses import dataclass
 from pathlib import Path
 
 import mne
@@ -27,22 +26,9 @@ from sim.study import (
     participant_order,
     run_study,
 )
+from sim.trial_metrics import TrialSummary
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@dataclass(frozen=True)
-class FakeSummary:
-    complete: bool
-    timed_out: bool
-    completion_time_s: float
-    duration_s: float
-    collision_rate_pct: float
-    rmse_m: float
-    n_collisions: int
-    n_near_misses: int
-    n_corrections: int
-    mean_clearance_m: float
 
 
 def fake_run_trial(spec, *, config, out, progress=False):
@@ -53,9 +39,9 @@ def fake_run_trial(spec, *, config, out, progress=False):
     Path(out).write_text(json.dumps({
         "participant": spec.participant, "run": spec.run, "modality": spec.modality,
         "delay_s": spec.delay_s, "session_onset_s": spec.session_onset_s}))
-    return FakeSummary(True, False, duration, duration, float(rng.uniform(0, 0.2)), 0.2,
-                       int(rng.integers(0, 3)), int(rng.integers(0, 5)),
-                       int(rng.integers(5, 30)), 0.4)
+    return TrialSummary(True, False, duration, duration, float(rng.uniform(0, 0.2)), 0.2,
+                        int(rng.integers(0, 3)), int(rng.integers(0, 5)),
+                        int(rng.integers(5, 30)), 0.4)
 
 
 def small_config(participants=3) -> StudyConfig:
