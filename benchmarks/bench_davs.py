@@ -81,8 +81,10 @@ def main() -> None:
     p_rov = np.zeros(3)
     previous = np.array([1.2, -1.0, 0.6])
     layouts = {
-        "default: 64 directions x 3 radii": DavsConfig(),
-        "200 directions x 1 radius": DavsConfig(n_directions=200, radius_factors=(1.0,)),
+        # the loop reference counts J_occ as the paper's share of all points
+        "default: 64 directions x 3 radii": DavsConfig(occlusion_normalisation="share"),
+        "200 directions x 1 radius": DavsConfig(n_directions=200, radius_factors=(1.0,),
+                                                occlusion_normalisation="share"),
     }
     with threadpool_limits(limits=1):
         for name, cfg in layouts.items():

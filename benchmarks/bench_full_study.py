@@ -11,7 +11,7 @@ durations (so the simulation's real-time factor over the whole study can be
 read off). The paper's study (30 participants) with 2 workers has the goal
 of under 30 minutes. ``--out`` keeps the study folder (``DIR/study``) and the
 results (``DIR/results``), for instance to set them beside the paper with
-``scripts/compare_with_paper.py DIR/results``; without it, both go to a
+``nirsflow compare DIR/results --paper studies/subsea-davs/paper_values.toml``; without it, both go to a
 temporary folder that is removed.
 
 No library simulates such a study, so there is no reference to run beside

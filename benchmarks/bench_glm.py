@@ -108,6 +108,8 @@ def main() -> None:
     t_ar5, c_ar5, ar5 = best(lambda: fit_ar(X, Y, pmax=5, order=5), ours)
     t_arp, c_arp, _ = best(lambda: fit_ar(X, Y, pmax=int(round(4 * fs))), ours)
     t_irls, c_irls, irls = best(lambda: fit_ar_irls(X, Y, pmax=int(round(4 * fs))), ours)
+    t_rob, c_rob, _ = best(
+        lambda: fit_ar_irls(X, Y, pmax=int(round(4 * fs)), hac_lags=int(round(60 * fs))), ours)
     t_full, c_full, _ = best(lambda: fit_glm(raw, events, GLMConfig()), ours)
 
     def theta(res):
@@ -126,6 +128,8 @@ def main() -> None:
         ("nirsflow AR(p), BIC p <= 4 fs", t_arp, c_arp, (t_mar5, c_mar5), "vs mne-nirs ar5"),
         ("nirsflow AR-IRLS, Pmax = 4 fs", t_irls, c_irls, (t_mar5, c_mar5),
          "vs mne-nirs ar5; goal >= 5x"),
+        ("nirsflow AR-IRLS + robust inference", t_rob, c_rob, (t_mar5, c_mar5),
+         "vs mne-nirs ar5; goal >= 10x"),
         ("nirsflow fit_glm (design+nearest)", t_full, c_full, (t_mar5, c_mar5), "vs mne-nirs ar5"),
     ]
     print(f"{'solver':34s} {'wall s':>8s} {'CPU s':>8s} {'wall ratio':>11s} {'CPU ratio':>10s}")

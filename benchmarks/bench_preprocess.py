@@ -37,7 +37,7 @@ from nirsflow.config import PreprocessConfig  # noqa: E402
 from nirsflow.io import read_raw  # noqa: E402
 from nirsflow.preprocess import preprocess  # noqa: E402
 
-REAL = ROOT.parent / "shared" / "data" / "real-fnirs" / "snirf" / "snirfsamples_neuro_run01.snirf"
+REAL = ROOT / "tests" / "data" / "real-fnirs" / "snirf" / "snirfsamples_neuro_run01.snirf"
 
 
 def mne_chain(raw: mne.io.BaseRaw, *, psp: bool = True) -> mne.io.BaseRaw:

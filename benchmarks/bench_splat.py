@@ -1,37 +1,102 @@
-"""3DGS CPU renderer: tile renderer vs the per-Gaussian reference renderer.
+"""3DGS CPU renderer: the fused ``"cpu"`` backend against the torch reference, same process.
 
-No library rasterises 3D Gaussians on a CPU (gsplat and diff-gaussian-
-rasterization are CUDA only), so the reference is our own slow, obviously
-correct renderer (``sim.splat.render_reference``: one Gaussian at a time,
-every pixel at once), run in the same process on the same scene.
+Both backends of ``sim.splat.render`` run on the same scene in the same process:
+``backend="torch"`` (the readable reference, plain torch + autograd) and
+``backend="cpu"`` (fused numba kernels, hand-written backward). Every line
+prints the best-of-``--repeat`` wall time of each, the ratio, and the process
+CPU time (all threads; on a shared machine wall time includes waiting for cores).
+Idle OpenMP threads are told to sleep (``OMP_WAIT_POLICY=PASSIVE`` unless set),
+so the CPU time is the work done, not threads spinning at a barrier.
 
-Scene: N Gaussians with random means in a 6 × 4 × 6 m box 2–8 m in front of
-a 320 × 240, 70° camera; log-uniform scales 2–10 cm, random orientations,
-opacities and degree-3 SH. Prints the best of ``--repeat`` wall times of
-the tile renderer (forward, and forward + backward), the reference's time
-and the ratio, in wall time and in process CPU time (all threads; the better
-figure on a shared machine).
+Scene (``--scene``): ``cloud`` (default; the scene of the issue's figures), N
+Gaussians with random means in a 6 × 4 × 6 m box 2–8 m in front of a 70° camera,
+log-uniform scales 2–10 cm, random orientations, opacities sigmoid(N(0, 1)) and
+degree-3 SH — a semi-transparent volume in which a pixel blends ~300 Gaussians
+and never reaches the T < 1e-4 stop (a worst case); ``room``, flat opaque-ish
+discs on the inside of a room (see :func:`room`), closer to a mapped surface.
 
-The reference costs the same for every Gaussian (each is tested against all
-W·H pixels), so by default it renders the first ``--reference-subset``
-Gaussians and its time is scaled by N / subset (printed with "~"); the
-largest difference between the two renderers is measured on that subset.
-``--full-reference`` renders all N (minutes at 5k on a shared CPU).
+Parts (``--parts``):
 
-Usage: ``python benchmarks/bench_splat.py [--sizes 5000 20000] [--repeat 3] [--threads 2]``
+- ``forward``: one render, no grad, for every N in ``--sizes`` at every
+  ``--resolutions``;
+- ``backward``: forward + backward of ``rgb.sum() + depth.sum() + alpha.sum()``
+  with all five parameter tensors requiring grad, same grid;
+- ``tracking``: one MonoGS tracking iteration at ``--tracking-size`` (render
+  at the twist-perturbed pose, ``sim.splat.tracking.photometric_loss``, backward
+  to the twist only, Adam step, fold), 320 × 240;
+- ``mapping``: one mapping iteration at ``--mapping-size`` (render,
+  0.95·L1(rgb) + 0.05·L1(depth), backward to all parameters, Adam step), 320 × 240;
+- ``stages``: process CPU time of each kernel of the ``"cpu"`` backend (one forward
+  and one backward at ``--stage-size``, 320 × 240, best of ``--repeat``), to see
+  where the time goes;
+- ``memory``: peak resident memory above the loaded scene of one forward
+  and one forward + backward render of ``--memory-size`` Gaussians at 640 × 480,
+  each backend in a fresh subprocess (Linux ``VmHWM`` after ``clear_refs``); the
+  reference's forward + backward only with ``--memory-reference-backward``.
+
+The cost's growth: ``log(time)`` against ``log(N)`` and ``log(pixels)``,
+least-squares slopes printed at the end of the forward part.
+
+Usage: ``python benchmarks/bench_splat.py [--parts forward tracking] [--sizes 5000 50000]
+[--resolutions 320x240] [--repeat 3] [--threads 2] [--reference-repeat 1]``
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
 import time
+from collections.abc import Callable
 
-import torch
+# Idle OpenMP threads sleep instead of spinning (read when libgomp loads, so before
+# torch / numba): spinning threads count as CPU time and, on a shared machine, take
+# cores from the thread doing the work. An explicit OMP_WAIT_POLICY is kept.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from sim.splat import Camera, GaussianMap, render, render_reference
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from sim.splat import Camera, GaussianMap, render, se3_exp  # noqa: E402
+from sim.splat._cpu_kernels import set_threads  # noqa: E402
+from sim.splat.tracking import photometric_loss  # noqa: E402
+
+PARTS = ("forward", "backward", "tracking", "mapping", "memory", "stages")
 
 
-def scene(n: int, *, seed: int = 0) -> GaussianMap:
+def room(n: int, *, seed: int = 0) -> GaussianMap:
+    """N flat Gaussians on the walls, floor and ceiling of an 8 × 6 × 10 m room, camera inside.
+
+    Like a mapped surface scene: discs 2–10 cm across (a tenth of that along the
+    surface normal), opacity logits N(2, 1) (α ≈ 0.88 typical), so pixels saturate
+    after a few layers.
+    """
+    g = torch.Generator().manual_seed(seed)
+    half = torch.tensor([4.0, 3.0, 5.0])
+    centre = torch.tensor([0.0, 0.0, 3.0])  # camera at the origin, 2 m from the back wall
+    face = torch.randint(0, 6, (n,), generator=g)
+    axis, side = face // 2, (face % 2).float() * 2 - 1
+    means = (torch.rand(n, 3, generator=g) * 2 - 1) * half
+    means[torch.arange(n), axis] = side * half[axis]
+    log_s = torch.log(torch.tensor(0.01)) + torch.log(torch.tensor(5.0)) * torch.rand(
+        n, 3, generator=g
+    )
+    log_s[torch.arange(n), axis] -= torch.log(torch.tensor(10.0))
+    return GaussianMap(
+        means=means + centre,
+        quats=torch.tensor([1.0, 0.0, 0.0, 0.0]).expand(n, 4).clone(),
+        log_scales=log_s,
+        opacity_logits=2.0 + torch.randn(n, generator=g),
+        sh=0.3 * torch.randn(n, 16, 3, generator=g),
+    )
+
+
+def scene(n: int, *, seed: int = 0, kind: str = "cloud") -> GaussianMap:
+    """The benchmark scene: ``"cloud"`` (the default, below) or ``"room"`` (:func:`room`)."""
+    if kind == "room":
+        return room(n, seed=seed)
     g = torch.Generator().manual_seed(seed)
     lo, hi = torch.tensor([-3.0, -2.0, 2.0]), torch.tensor([3.0, 2.0, 8.0])
     return GaussianMap(
@@ -44,7 +109,14 @@ def scene(n: int, *, seed: int = 0) -> GaussianMap:
     )
 
 
-def best_of(fn, repeat: int) -> tuple[float, float]:
+def camera(width: int, height: int) -> Camera:
+    return Camera.look_at(
+        (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), up=(0.0, -1.0, 0.0),
+        width=width, height=height, hfov_deg=70.0,
+    )  # fmt: skip
+
+
+def best_of(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
     """Best wall time and best process CPU time (all threads) of ``repeat`` calls, s."""
     wall, cpu = [], []
     for _ in range(repeat):
@@ -55,48 +127,269 @@ def best_of(fn, repeat: int) -> tuple[float, float]:
     return min(wall), min(cpu)
 
 
+def compare(label: str, make: Callable[[str], Callable[[], object]], args) -> dict:
+    """Time ``make(backend)()`` for both backends (one warm-up call each) and print a line."""
+    out = {}
+    for backend, repeat in (("cpu", args.repeat), ("torch", args.reference_repeat)):
+        fn = make(backend)
+        fn()  # warm-up (numba JIT / cache load, allocator)
+        out[backend] = best_of(fn, repeat)
+    (tw, tc), (rw, rc) = out["cpu"], out["torch"]
+    print(
+        f"{label:34s} cpu {tw * 1e3:8.1f} ms ({1 / tw:6.1f}/s, CPU {tc * 1e3:8.1f})  "
+        f"torch {rw * 1e3:9.1f} ms (CPU {rc * 1e3:9.1f})  ratio {rw / tw:6.1f}x wall, "
+        f"{rc / tc:6.1f}x CPU",
+        flush=True,
+    )
+    return {"cpu_wall": tw, "cpu_cpu": tc, "torch_wall": rw, "torch_cpu": rc}
+
+
+def part_forward(args, *, backward: bool) -> None:
+    rows = []
+    for res in args.resolutions:
+        w, h = map(int, res.split("x"))
+        cam = camera(w, h)
+        for n in args.sizes:
+            gmap = scene(n, kind=args.scene)
+            if backward:
+                train = gmap.detached(requires_grad=True)
+
+                def make(backend, gm=train, cam=cam):
+                    def step():
+                        out = render(gm, cam, backend=backend)
+                        (out.rgb.sum() + out.depth.sum() + out.alpha.sum()).backward()
+
+                    return step
+
+                label = f"fwd+bwd N={n:6d} {w}x{h}"
+            else:
+
+                def make(backend, gm=gmap, cam=cam):
+                    def step():
+                        with torch.no_grad():
+                            render(gm, cam, backend=backend)
+
+                    return step
+
+                label = f"forward N={n:6d} {w}x{h}"
+            rows.append((n, w * h, compare(label, make, args)))
+    n_, p_ = (np.log([r[i] for r in rows]) for i in (0, 1))
+    if len(set(n_)) > 1 and len(set(p_)) > 1:
+        for key in ("cpu_cpu", "torch_cpu"):
+            t_ = np.log([r[2][key] for r in rows])
+            design = np.column_stack([np.ones_like(n_), n_, p_])
+            coef = np.linalg.lstsq(design, t_, rcond=None)[0]
+            print(f"  {key}: CPU time ∝ N^{coef[1]:.2f} · pixels^{coef[2]:.2f} (least squares)")
+
+
+def part_tracking(args) -> None:
+    n = args.tracking_size
+    cam = camera(320, 240)
+    gmap = scene(n, kind=args.scene).detached()
+    true_pose = cam.world_to_camera
+    with torch.no_grad():
+        image = render(gmap, cam).rgb
+    start = (
+        se3_exp(torch.tensor([0.02, -0.01, 0.03]), torch.tensor([0.01, 0.02, -0.01])) @ true_pose
+    )
+
+    def make(backend):
+        pose = start.clone()
+        rho = torch.zeros(3, requires_grad=True)
+        phi = torch.zeros(3, requires_grad=True)
+        opt = torch.optim.Adam([{"params": [rho], "lr": 1e-3}, {"params": [phi], "lr": 3e-3}])
+
+        def step():
+            nonlocal pose
+            opt.zero_grad()
+            out = render(gmap, cam.with_pose(se3_exp(rho, phi) @ pose), backend=backend)
+            loss = photometric_loss(out.rgb, out.alpha, image, rgb_boundary=0.01)
+            loss.backward()
+            opt.step()
+            with torch.no_grad():
+                pose = se3_exp(rho, phi) @ pose
+                rho.zero_()
+                phi.zero_()
+
+        return step
+
+    compare(f"tracking iteration N={n} 320x240", make, args)
+
+
+def part_mapping(args) -> None:
+    n = args.mapping_size
+    cam = camera(320, 240)
+    with torch.no_grad():
+        target = render(scene(n, seed=1, kind=args.scene), cam)
+
+    def make(backend):
+        work = scene(n, kind=args.scene).detached(requires_grad=True)
+        opt = torch.optim.Adam(list(work.parameters().values()), lr=1e-3)
+
+        def step():
+            opt.zero_grad()
+            out = render(work, cam, backend=backend)
+            loss = (
+                0.95 * (out.rgb - target.rgb).abs().mean()
+                + 0.05 * (out.depth - target.depth).abs().mean()
+            )
+            loss.backward()
+            opt.step()
+
+        return step
+
+    compare(f"mapping iteration N={n} 320x240", make, args)
+
+
+_MEMORY_CHILD = """
+import json, sys, torch
+sys.path.insert(0, {root!r})
+from benchmarks.bench_splat import scene, camera
+from sim.splat import render
+from sim.splat._cpu_kernels import set_threads
+torch.set_num_threads({threads}); set_threads({threads})
+def hwm():
+    for line in open('/proc/self/status'):
+        if line.startswith(('VmHWM', 'VmRSS')):
+            yield line.split()[0][:-1], int(line.split()[1]) / 1024
+gm = scene({n}).detached(requires_grad={grad})
+cam = camera(640, 480)
+with torch.no_grad():
+    render(scene(100), cam, backend={backend!r})  # JIT / cache load outside the measurement
+base = dict(hwm())['VmRSS']
+open('/proc/self/clear_refs', 'w').write('5')
+out = render(gm, cam, backend={backend!r})
+if {grad}:
+    (out.rgb.sum() + out.depth.sum() + out.alpha.sum()).backward()
+print(json.dumps({{'peak_mib': dict(hwm())['VmHWM'] - base}}))
+"""
+
+
+def part_memory(args) -> None:
+    import pathlib
+
+    root = str(pathlib.Path(__file__).resolve().parents[1])
+    n = args.memory_size
+    for grad in (False, True):
+        line = []
+        for backend in ("cpu", "torch") if not grad or args.memory_reference_backward else ("cpu",):
+            code = _MEMORY_CHILD.format(root=root, threads=args.threads, n=n, grad=grad,
+                                        backend=backend)  # fmt: skip
+            res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+            if res.returncode != 0:
+                line.append(f"{backend} failed: {res.stderr.strip().splitlines()[-1]}")
+                continue
+            peak = json.loads(res.stdout.strip().splitlines()[-1])["peak_mib"]
+            line.append(f"{backend} {peak:8.1f} MiB")
+        what = "fwd+bwd" if grad else "forward"
+        print(f"peak memory above the scene, {what} N={n} 640x480: " + ", ".join(line), flush=True)
+
+
+def part_stages(args) -> None:
+    import math
+
+    from sim.splat import _cpu_kernels as K
+    from sim.splat._cpu import _f64
+
+    n = args.stage_size
+    cam = camera(320, 240)
+    gm = scene(n, kind=args.scene)
+    w, h = cam.width, cam.height
+    m, q, s, o, sh = (_f64(t) for t in gm.parameters().values())
+    view, campos, bg = _f64(cam.world_to_camera), _f64(cam.centre), np.zeros(3)
+    tiles_x, tiles_y = math.ceil(w / K.TILE), math.ceil(h / K.TILE)
+    st: dict[str, object] = {}
+
+    def project():
+        st["p"] = p = (np.zeros((n, 2)), np.zeros((n, 3)), np.zeros(n),
+                       np.zeros(n, dtype=np.int64), np.zeros((n, 3)), np.zeros(n))  # fmt: skip
+        K.project_forward(m, q, s, o, sh, 16, view, campos, cam.fx, cam.fy, cam.cx, cam.cy,
+                          w, h, False, *p)  # fmt: skip
+
+    def sort_and_bin():
+        means2d, _, depths, radii, _, _ = st["p"]
+        vis = np.flatnonzero(radii > 0)
+        order = vis[np.argsort(depths[vis], kind="stable")]
+        st["bins"] = K.bin_tiles(order, means2d, radii, w, h, tiles_x, tiles_y)
+
+    def pack():
+        means2d, conics, depths, radii, colours, opac = st["p"]
+        st["splats"] = K.pack_splats(means2d, conics, colours, opac, depths, radii)
+
+    def composite():
+        st["img"] = img = (np.empty((h, w, 3)), np.empty((h, w)), np.empty((h, w)),
+                           np.empty((h, w)), np.empty((h, w), dtype=np.int64))  # fmt: skip
+        K.composite_forward(*st["bins"], st["splats"], bg, tiles_x, w, h, *img)
+
+    def composite_back():
+        offsets, gids = st["bins"]
+        st["gi"] = gi = np.empty((gids.shape[0], K.N_GRAD))
+        K.composite_backward(offsets, gids, st["splats"], bg,
+                             tiles_x, w, h, st["img"][3], st["img"][4], np.ones((h, w, 3)),
+                             np.ones((h, w)), np.ones((h, w)), gi,
+                             np.zeros((offsets.shape[0] - 1, 3)))  # fmt: skip
+        st["g2d"] = K.reduce_intersections(gids, gi, n)
+
+    def project_back(params=True):
+        radii = st["p"][3]
+        outs = (np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty(n),
+                np.empty(sh.shape), np.empty((n, 12)), np.empty((n, 3)))  # fmt: skip
+        K.project_backward(m, q, s, o, sh, 16, view, campos, cam.fx, cam.fy, w, h, False,
+                           radii, st["g2d"], params, *outs)  # fmt: skip
+
+    stages = [("project", project), ("depth sort + tile binning", sort_and_bin),
+              ("splat table", pack), ("composite", composite),
+              ("composite backward + reduce", composite_back),
+              ("project backward", project_back),
+              ("project backward, pose only", lambda: project_back(False))]  # fmt: skip
+    for _, fn in stages:
+        fn()  # JIT / cache load
+    for threads in sorted({1, args.threads}):
+        set_threads(threads)
+        parts = [f"{name} {best_of(fn, args.repeat)[1] * 1e3:.1f}" for name, fn in stages]
+        print(f"stages N={n} 320x240, {threads} thread(s), CPU ms: " + ", ".join(parts))
+    m_isect = st["bins"][1].shape[0]
+    print(f"  {m_isect} tile intersections, {int(st['img'][4].mean())} list entries per pixel")
+    set_threads(args.threads)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[5000, 20000])
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
+    parser.add_argument("--sizes", type=int, nargs="+", default=[5000, 20000, 50000, 200000])
+    parser.add_argument("--resolutions", nargs="+", default=["320x240", "640x480"])
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--reference-repeat", type=int, default=1)
     parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--width", type=int, default=320)
-    parser.add_argument("--height", type=int, default=240)
-    parser.add_argument("--reference-subset", type=int, default=500)
-    parser.add_argument("--full-reference", action="store_true")
+    parser.add_argument("--tracking-size", type=int, default=20000)
+    parser.add_argument("--mapping-size", type=int, default=50000)
+    parser.add_argument("--memory-size", type=int, default=200000)
+    parser.add_argument(
+        "--memory-reference-backward",
+        action="store_true",
+        help="also measure the torch reference's fwd+bwd peak (many minutes at 200k)",
+    )
+    parser.add_argument("--stage-size", type=int, default=50000)
+    parser.add_argument("--scene", choices=["cloud", "room"], default="cloud")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    cam = Camera.look_at(
-        (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), up=(0.0, -1.0, 0.0),
-        width=args.width, height=args.height, hfov_deg=70.0,
-    )  # fmt: skip
-    print(f"{args.width}x{args.height}, {args.threads} threads, torch {torch.__version__}")
-    for n in args.sizes:
-        gmap = scene(n)
-        m = n if args.full_reference else min(n, args.reference_subset)
-        sub = gmap.select(torch.arange(n) < m)
-        with torch.no_grad():
-            render(gmap, cam)  # warm-up
-            t_fast, c_fast = best_of(lambda gm=gmap: render(gm, cam), args.repeat)
-            t0, c0 = time.perf_counter(), time.process_time()
-            ref_rgb, _, _ = render_reference(sub, cam)
-            t_ref = (time.perf_counter() - t0) * n / m
-            c_ref = (time.process_time() - c0) * n / m
-            diff = float((render(sub, cam).rgb - ref_rgb).abs().max())
-        train = gmap.detached(requires_grad=True)
-
-        def fwd_bwd(gm=train) -> None:
-            render(gm, cam).rgb.sum().backward()
-
-        t_grad, c_grad = best_of(fwd_bwd, args.repeat)
-        est = "" if m == n else "~"
-        print(
-            f"N={n:6d}  wall: tile {t_fast * 1e3:7.1f} ms (fwd+bwd {t_grad * 1e3:7.1f})  "
-            f"reference {est}{t_ref * 1e3:9.1f} ms  ratio {t_ref / t_fast:6.1f}x\n"
-            f"          cpu:  tile {c_fast * 1e3:7.1f} ms (fwd+bwd {c_grad * 1e3:7.1f})  "
-            f"reference {est}{c_ref * 1e3:9.1f} ms  ratio {c_ref / c_fast:6.1f}x  "
-            f"max|Δrgb| {diff:.1e} (on {m} Gaussians)"
-        )
+    set_threads(args.threads)
+    with open("/proc/loadavg") as f:
+        load = f.read().split()[:3]
+    print(f"{args.threads} threads (torch and numba), torch {torch.__version__}, "
+          f"load average {' '.join(load)}")  # fmt: skip
+    if "forward" in args.parts:
+        part_forward(args, backward=False)
+    if "backward" in args.parts:
+        part_forward(args, backward=True)
+    if "tracking" in args.parts:
+        part_tracking(args)
+    if "mapping" in args.parts:
+        part_mapping(args)
+    if "memory" in args.parts:
+        part_memory(args)
+    if "stages" in args.parts:
+        part_stages(args)
 
 
 if __name__ == "__main__":

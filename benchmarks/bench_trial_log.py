@@ -22,7 +22,8 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from nirsflow.behaviour import trial_metrics
-from nirsflow.io.trial_log import TrialLogWriter, read_trial_log
+from nirsflow.io.trial_log import read_trial_log
+from sim.trial_log_writer import TrialLogWriter
 
 RATE, SECONDS, N_ACT = 90, 120, 8
 

@@ -36,7 +36,7 @@ from nirsflow.motion._wavelet_reference import wavelet_correct_reference
 REAL = Path(
     os.environ.get(
         "NIRSFLOW_REAL_FNIRS",
-        Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real-fnirs",
+        Path(__file__).resolve().parents[1] / "tests" / "data" / "real-fnirs",
     )
 )
 

@@ -13,25 +13,37 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from ._common import OneLineParser, add_verbosity, main_for
+from ._common import OneLineParser, add_force, add_verbosity, main_for
 
 
 def build_parser() -> OneLineParser:
     parser = OneLineParser(prog="analyse-study", description=__doc__.splitlines()[0])
     parser.add_argument("study", help="study folder (sub-*/nirs, sub-*/beh, rois.toml)")
     parser.add_argument("--out", required=True, metavar="RESULTS",
-                        help="results folder; replaced only once the new one is complete")
+                        help="results folder: new, empty, or (with --force) an earlier "
+                             "analyse-study result, replaced only once the new one is complete")
     parser.add_argument("--workers", type=int, default=1, metavar="N",
                         help="participants analysed in parallel (default 1)")
+    parser.add_argument("--dask", metavar="ADDRESS", default=None,
+                        help="run the participants on a Dask scheduler (tcp://HOST:PORT) "
+                             "instead of local processes")
     parser.add_argument("--config", metavar="TOML",
                         help="analysis config ([preprocess], [glm], [roi], [stats]); "
                              "defaults are the paper's")
+    parser.add_argument("--allow-incomplete", action="store_true",
+                        help="exclude participants with a cut, missing or mismatched trial log "
+                             "(or an incomplete design) from every measure and test, and name "
+                             "them in the report and measures.csv, instead of stopping")
+    add_force(parser)
     add_verbosity(parser)
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
     from nirsflow.config import AnalysisConfig, load_toml
+    from nirsflow.errors import UserError
+    from nirsflow.io.output import claim_output
+    from nirsflow.io.study_folder import discover_study
     from nirsflow.study import analyse_study
 
     config = AnalysisConfig()
@@ -41,8 +53,18 @@ def run(args: argparse.Namespace) -> int:
         if roi_map is not None and not roi_map.is_absolute():  # relative to the config file
             roi = config.roi.model_copy(update={"map": Path(args.config).parent / roi_map})
             config = config.model_copy(update={"roi": roi})
-    out = analyse_study(args.study, args.out, config=config, workers=args.workers,
-                        progress=not args.quiet)
+    if args.workers < 1:
+        raise UserError(f"--workers must be >= 1, got {args.workers}",
+                        hint="give a number of processes, e.g. --workers 2")
+    study = discover_study(args.study, roi_map=config.roi.map)  # bad input first, one line
+    inputs = [("study folder", args.study)] + ([("config", args.config)] if args.config else [])
+    if config.roi.map is not None:
+        inputs.append(("ROI map", config.roi.map))
+    with claim_output(args.out, command="analyse-study", kind="dir", force=args.force,
+                      inputs=inputs, expected_bytes=(5 + 2 * len(study.participants)) * 2**20):
+        out = analyse_study(study, args.out, config=config, workers=args.workers,
+                            progress=not args.quiet, allow_incomplete=args.allow_incomplete,
+                            dask_address=args.dask)
     print(f"written: {out}/ (report.html, tables/, figures/, participants/, config.json)")
     return 0
 

@@ -16,8 +16,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from nirsflow.errors import UserError
+from nirsflow.vocabulary import MODALITIES
 
-from ._common import OneLineParser, add_verbosity, main_for
+from ._common import OneLineParser, add_force, add_verbosity, main_for, trial_output
 
 
 def _delay(text: str) -> float:
@@ -42,7 +43,7 @@ def _non_negative_int(text: str) -> int:
 
 def build_parser() -> OneLineParser:
     parser = OneLineParser(prog="run-trial", description=__doc__.splitlines()[0])
-    parser.add_argument("--modality", required=True, choices=("egocentric", "haptic", "exocentric"))
+    parser.add_argument("--modality", required=True, choices=MODALITIES)
     parser.add_argument("--delay", required=True, type=_delay, help="condition delay D, s")
     parser.add_argument("--seed", required=True, type=_non_negative_int, help="study seed")
     parser.add_argument("--participant", default="01", help="participant label (default 01)")
@@ -58,6 +59,12 @@ def build_parser() -> OneLineParser:
     parser.add_argument("--config", type=Path, default=None, help="TrialConfig TOML")
     parser.add_argument("--out", required=True, type=Path, help="output .mcap file")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--render", action="store_true",
+        help="also log the screens as JPEG: /camera/ego/image (ROV camera) and, exocentric, "
+             "/camera/exo/image (the map's render at the DAVS pose), 10 Hz",
+    )
+    add_force(parser)
     add_verbosity(parser)
     return parser
 
@@ -91,8 +98,12 @@ def _run(args: argparse.Namespace) -> int:
         delay_s=args.delay,
         study_seed=args.seed,
     )
-    summary = run_trial(spec, config=cfg, out=args.out, progress=not args.no_progress)
-    print(f"{args.out}: {summary.one_line()}")
+    facility_toml = args.facility if args.facility and args.facility.endswith(".toml") else None
+    with trial_output(args.out, force=args.force, inputs=[args.config, facility_toml]) as tmp:
+        summary = run_trial(spec, config=cfg, out=tmp, progress=not args.no_progress, render=args.render)
+    status = ("target reached" if summary.complete
+              else f"timed out after {summary.duration_s:.0f} s, target not reached")
+    print(f"{args.out}: {status}; {summary.one_line()}")
     return 0
 
 

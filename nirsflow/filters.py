@@ -26,11 +26,9 @@ import numpy as np
 from mne.io import BaseRaw
 
 from nirsflow.errors import UserError
-from nirsflow.mbll._domain import fnirs_picks, require_finite
+from nirsflow.nirs import FNIRS_TYPES, fnirs_picks, require_finite
 
 logger = logging.getLogger(__name__)
-
-_FNIRS_KINDS = ("fnirs_cw_amplitude", "fnirs_od", "hbo", "hbr")
 
 #: MNE's automatic FIR length for the Hamming window: 3.3 / transition bandwidth (s).
 _HAMMING_LENGTH_FACTOR = 3.3
@@ -71,7 +69,7 @@ def bandpass(
         If there are no fNIRS channels, NaNs in the data, or the band does not fit
         the sampling rate.
     """
-    picks = fnirs_picks(raw, _FNIRS_KINDS, what="The band-pass filter")
+    picks = fnirs_picks(raw, tuple(FNIRS_TYPES), what="The band-pass filter")
     require_finite(raw, picks, what="The band-pass filter")
     nyquist = raw.info["sfreq"] / 2
     if l_freq is None and h_freq is None:

@@ -31,6 +31,7 @@ from .io import atomic_dir
 from .io.raw import signal_kind
 from .mbll import beer_lambert, optical_density
 from .motion import tddr, wavelet_motion_correction
+from .nirs import source_path
 from .quality import build_qc_table, excluded_channels
 
 logger = logging.getLogger(__name__)
@@ -175,7 +176,7 @@ def preprocess(
 
     excluded = dict(zip(qc.loc[~qc["kept"], "channel"], qc.loc[~qc["kept"], "reason"]))
     summary = {
-        "source": _source(raw),
+        "source": source_path(raw),
         "input": kind,
         "sfreq_hz": float(raw.info["sfreq"]),
         "duration_s": float(raw.n_times / raw.info["sfreq"]),
@@ -220,11 +221,6 @@ def _band_text(l_freq: float | None, h_freq: float | None) -> str:
     if h_freq is None:
         return f"high-pass {l_freq:g} Hz"
     return f"{l_freq:g}-{h_freq:g} Hz"
-
-
-def _source(raw: mne.io.BaseRaw) -> str | None:
-    names = getattr(raw, "filenames", None) or ()
-    return str(names[0]) if names and names[0] is not None else None
 
 
 def load_config(path: str | os.PathLike) -> PreprocessConfig:

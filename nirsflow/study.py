@@ -12,7 +12,8 @@ HTML report. Everything is written into a temporary folder that replaces
 Outputs (under ``RESULTS/``)::
 
     tables/      measures.csv, tests.csv, Table I, RMSE table, Table II (CSV, Markdown, LaTeX),
-                 trials.csv (behaviour of every trial)
+                 trials.csv (behaviour of every trial), order_tests.csv (run order as a
+                 covariate: linear mixed model, nirsflow.stats.order_tests)
     figures/     Fig. 4, 5, 6 (PNG, PDF)
     participants/sub-XX/  qc.csv, glm.csv, roi_betas.csv, preprocess.json
     report.html  config.json (the resolved configuration, its hash, the software version)
@@ -31,17 +32,21 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from tqdm.auto import tqdm
 
 from . import __version__
 from .behaviour import BEHAVIOUR_MEASURES, consensus_centerline, trial_metrics
 from .behaviour._metrics import traversal_positions
 from .config import AnalysisConfig, config_hash
-from .config.behaviour import BehaviourConfig
+from .config.behaviour import BehaviourConfig, Ros2BagConfig
+from .config.design import PAPER_DESIGN, DesignConfig
 from .errors import UserError
 from .io import atomic_dir, atomic_write_text
-from .io.study_folder import MODALITIES, Participant, Study, discover_study, parse_condition
-from .io.trial_log import read_trial_log
+from .io.events import check_events_in_recording
+from .io.output import write_marker
+from .io.ros2_bag import read_behaviour_log
+from .io.study_check import note_exclusions, screen_study
+from .io.study_folder import Participant, Study, discover_study, parse_condition
+from .parallel import executor_for, map_ordered
 
 logger = logging.getLogger(__name__)
 
@@ -83,44 +88,65 @@ def _route_key(log) -> bytes:
     return np.round(np.asarray(log.route["centerline"], float), 6).tobytes()
 
 
-def _check_log_condition(log, row) -> None:
-    """The log's own ``trial`` metadata must agree with the events file."""
-    mod, delay = log.trial.get("modality"), log.trial.get("delay")
-    if mod is not None and str(mod).lower() != row.modality:
-        raise UserError(f"trial log is {mod} but the events file says {row.modality} "
-                        f"for run {row.run}", path=log.path)
-    if delay is not None and not np.isclose(float(delay), row.delay):
-        raise UserError(f"trial log has delay {delay} s but the events file says "
-                        f"{row.delay:g} s for run {row.run}", path=log.path)
+def _check_log_condition(log, row, design: DesignConfig = PAPER_DESIGN) -> None:
+    """The log's own ``trial`` metadata must agree with the events file.
+
+    Each design factor the metadata names (``modality``, ``delay`` in the
+    simulator's logs) is compared; factors it does not name are not checked.
+    """
+    for f in design.factors:
+        logged, said = log.trial.get(f.name), getattr(row, f.name)
+        if logged is None:
+            continue
+        if f.numeric:
+            try:
+                same = bool(np.isclose(float(logged), float(said)))
+            except (TypeError, ValueError):
+                same = False
+            unit = f" {f.unit}" if f.unit else ""
+            if not same:
+                raise UserError(f"trial log has {f.name} {logged}{unit} but the events file says "
+                                f"{f.fmt(said)} for run {row.run}", path=log.path)
+        elif str(logged).lower() != str(said).lower():
+            if f.name == "modality":
+                msg = f"trial log is {logged} but the events file says {said} for run {row.run}"
+            else:
+                msg = (f"trial log has {f.name} {logged} but the events file says {said} "
+                       f"for run {row.run}")
+            raise UserError(msg, path=log.path)
 
 
 def participant_trials(participant: Participant, *, centerlines: dict | None = None,
-                       keep_paths: bool = False
+                       keep_paths: bool = False, ros2: Ros2BagConfig | None = None,
+                       design: DesignConfig = PAPER_DESIGN
                        ) -> tuple[pd.DataFrame, dict[bytes, list[np.ndarray]]]:
     """Behaviour of each trial log of one participant, and its paths by route.
 
-    Returns one row per trial log (participant, run, modality, delay,
-    truncated and the measures of :func:`nirsflow.behaviour.trial_metrics`)
+    Returns one row per trial log (participant, run, the design's factors —
+    modality, delay for the paper's —, truncated and the measures of :func:`nirsflow.behaviour.trial_metrics`)
     and, if ``keep_paths``, the traversal positions of its complete trials by
     route. ``centerlines`` maps a route key to the polyline to take RMSE from
-    (the consensus option); other routes use their own centerline.
+    (the consensus option); other routes use their own centerline. A log
+    recorded as a ROS 2 bag is read through the ``ros2`` topic map
+    (:func:`nirsflow.io.ros2_bag.read_behaviour_log`).
     """
     rows, paths = [], {}
     for row in participant.events.itertuples(index=False):
         path = participant.logs.get(row.run)
         if path is None:
             continue
-        log = read_trial_log(path)
-        _check_log_condition(log, row)
+        log = read_behaviour_log(path, ros2)
+        _check_log_condition(log, row, design)
         key = _route_key(log)
         ref = None if centerlines is None else centerlines.get(key)
         m = trial_metrics(log, centerline=ref)
-        rows.append({"participant": participant.id, "run": int(row.run),
-                     "modality": row.modality, "delay": float(row.delay),
+        cell = {f.name: float(getattr(row, f.name)) if f.numeric else getattr(row, f.name)
+                for f in design.factors}
+        rows.append({"participant": participant.id, "run": int(row.run), **cell,
                      "truncated": log.truncated, **m})
         if keep_paths and m["complete"]:
             paths.setdefault(key, []).append(traversal_positions(log))
-    cols = ["participant", "run", "modality", "delay", "truncated"]
+    cols = ["participant", "run", *design.names, "truncated"]
     return pd.DataFrame(rows, columns=None if rows else cols), paths
 
 
@@ -133,26 +159,33 @@ def analyse_participant(participant: Participant, roi_map: dict, config: Analysi
     from .roi import roi_betas
 
     raw = read_raw(participant.snirf)
+    check_events_in_recording(participant.events, raw.times[-1] + 1 / raw.info["sfreq"],
+                              participant.events_path, recording=participant.snirf)
     pre = preprocess(raw, preprocess_config_for(config.glm, config.preprocess))
+    design = config.design
+    cells = zip(*(participant.events[n] for n in design.names))
     events = participant.events[["onset", "duration"]].assign(
-        trial_type=[f"{m}/{d:g}" for m, d in zip(participant.events.modality,
-                                                   participant.events.delay)])
+        trial_type=[design.trial_type(c) for c in cells])
     glm_df = fit_glm(pre.haemo, events, config.glm).to_dataframe()
     roi_df = roi_betas(glm_df, pre.qc, roi_map, weighting=config.roi.weighting)
     return ParticipantResult(id=participant.id, qc=pre.qc, glm=glm_df, roi=roi_df,
                              summary=pre.summary)
 
 
-def assemble_measures(trials: pd.DataFrame, roi: pd.DataFrame) -> pd.DataFrame:
+def assemble_measures(trials: pd.DataFrame, roi: pd.DataFrame,
+                      design: DesignConfig = PAPER_DESIGN) -> pd.DataFrame:
     """The tidy ``measures`` table every group test is computed from.
 
     Parameters
     ----------
     trials : DataFrame
-        Behaviour per trial (participant, modality, delay, complete and the
-        measures of :data:`BEHAVIOUR_MEASURES`).
+        Behaviour per trial (participant, the design's factors, complete and
+        the measures of :data:`BEHAVIOUR_MEASURES`).
     roi : DataFrame
-        ROI betas with a ``participant`` column (roi, condition, chroma, beta).
+        ROI betas with a ``participant`` column (roi, condition, chroma, beta);
+        ``condition`` is the cell's ``trial_type``.
+    design : DesignConfig, default the paper's
+        The factors (columns ``modality``, ``delay`` below for the paper's).
 
     Returns
     -------
@@ -163,78 +196,50 @@ def assemble_measures(trials: pd.DataFrame, roi: pd.DataFrame) -> pd.DataFrame:
         with no finite value left out; sorted by measure, roi, participant,
         modality (paper order), delay.
     """
+    names = design.names
     parts = []
     if len(trials):
-        long = trials.melt(id_vars=["participant", "modality", "delay"],
+        long = trials.melt(id_vars=["participant", *names],
                            value_vars=list(BEHAVIOUR_MEASURES), var_name="measure")
-        parts.append(long.groupby(["participant", "modality", "delay", "measure"],
+        parts.append(long.groupby(["participant", *names, "measure"],
                                   as_index=False)["value"].mean().assign(roi=""))
     if len(roi):
         r = roi[roi["chroma"].isin(list(_CHROMA_MEASURE))].copy()
-        cond = [parse_condition(c) for c in r["condition"]]
-        r["modality"] = [c[0] for c in cond]
-        r["delay"] = [c[1] for c in cond]
+        cond = [parse_condition(c, design) for c in r["condition"]]
+        for i, n in enumerate(names):
+            r[n] = [c[i] for c in cond]
         r["measure"] = r["chroma"].map(_CHROMA_MEASURE)
         parts.append(r.rename(columns={"beta": "value"})[
-            ["participant", "modality", "delay", "measure", "roi", "value"]])
-    cols = ["participant", "modality", "delay", "measure", "roi", "value"]
+            ["participant", *names, "measure", "roi", "value"]])
+    cols = ["participant", *names, "measure", "roi", "value"]
     if not parts:
         return pd.DataFrame(columns=cols)
     df = pd.concat(parts, ignore_index=True)[cols]
     df = df[np.isfinite(df["value"].astype(float))]
-    order = {"measure": {m: i for i, m in enumerate(MEASURE_ORDER)},
-             "modality": {m: i for i, m in enumerate(MODALITIES)}}
-    df = df.sort_values(["measure", "roi", "participant", "modality", "delay"],
+    order = {"measure": {m: i for i, m in enumerate(MEASURE_ORDER)}}
+    order |= {f.name: {lv: i for i, lv in enumerate(f.levels)}
+              for f in design.factors if not f.numeric}
+    df = df.sort_values(["measure", "roi", "participant", *names],
                         key=lambda s: s.map(order[s.name]) if s.name in order else s,
                         kind="stable")
     return df.reset_index(drop=True)
 
 
-_BLAS_LIMIT = None  # kept alive in each worker: threadpoolctl restores the limits when it is dropped
-
-
-def _limit_blas(n_threads: int) -> None:
-    """Worker initialiser: at most ``n_threads`` BLAS/OpenMP threads in this process.
-
-    ``workers`` processes each running BLAS on every core oversubscribe the
-    machine; on 2 cores with 2 workers the AR-IRLS GLM runs ~1.8× faster with
-    one thread per worker.
-    """
-    global _BLAS_LIMIT
-    from threadpoolctl import threadpool_limits
-
-    _BLAS_LIMIT = threadpool_limits(limits=n_threads)
-
-
-def _map(fn, items: Sequence, *, workers: int, desc: str, progress: bool) -> list:
-    """``[fn(x) for x in items]``, over ``workers`` processes, results in input order.
-
-    Each worker process gets ``max(1, cores // workers)`` BLAS threads.
-    """
-    bar = tqdm(total=len(items), desc=desc, unit="participant", disable=not progress)
-    try:
-        if workers <= 1 or len(items) <= 1:
-            out = []
-            for x in items:
-                out.append(fn(x))
-                bar.update()
-            return out
-        results: dict[int, object] = {}
-        n = min(workers, len(items))
-        blas = max(1, (os.cpu_count() or 1) // n)
-        with cf.ProcessPoolExecutor(max_workers=n, initializer=_limit_blas, initargs=(blas,)) as pool:
-            futures = {pool.submit(fn, x): i for i, x in enumerate(items)}
-            for fut in cf.as_completed(futures):
-                results[futures[fut]] = fut.result()
-                bar.update()
-        return [results[i] for i in range(len(items))]
-    finally:
-        bar.close()
+def _map(fn, items: Sequence, *, workers: int = 1, desc: str, progress: bool,
+         executor: cf.Executor | None = None) -> list:
+    """``[fn(x) for x in items]`` on ``executor``, or on the one :func:`executor_for`
+    gives for ``workers`` (serial, or processes with a BLAS-thread cap); input order."""
+    if executor is not None:
+        return map_ordered(fn, items, executor, desc=desc, progress=progress)
+    with executor_for(len(items), workers=workers) as ex:
+        return map_ordered(fn, items, ex, desc=desc, progress=progress)
 
 
 def study_trials(study: Study, *, config: BehaviourConfig | None = None, workers: int = 1,
-                 progress: bool = False) -> pd.DataFrame:
+                 progress: bool = False, executor: cf.Executor | None = None) -> pd.DataFrame:
     """Behaviour of every trial log of a study (one row per trial, participant order).
+
+    Runs on ``executor`` if given (:mod:`nirsflow.parallel`), else on ``workers`` processes.
 
     With ``config.rmse_reference == "consensus"``, RMSE is taken from the
     consensus centerline of each route (the median of the complete trials'
@@ -243,8 +248,10 @@ def study_trials(study: Study, *, config: BehaviourConfig | None = None, workers
     cfg = BehaviourConfig() if config is None else config
     consensus = cfg.rmse_reference == "consensus"
     ps = list(study.participants)
-    done = _map(partial(participant_trials, keep_paths=consensus), ps, workers=workers,
-                desc="behaviour", progress=progress)
+    done = _map(partial(participant_trials, keep_paths=consensus, ros2=cfg.ros2,
+                        design=study.design), ps,
+                workers=workers, executor=executor,
+                desc="behaviour (trial logs)", progress=progress)
     if consensus:
         paths: dict[bytes, list[np.ndarray]] = {}
         for _, by_route in done:
@@ -252,7 +259,9 @@ def study_trials(study: Study, *, config: BehaviourConfig | None = None, workers
                 paths.setdefault(key, []).extend(pp)
         centerlines = {k: consensus_centerline(v, n_points=cfg.consensus_points)
                        for k, v in paths.items()}
-        done = _map(partial(participant_trials, centerlines=centerlines), ps, workers=workers,
+        done = _map(partial(participant_trials, centerlines=centerlines, ros2=cfg.ros2,
+                            design=study.design), ps,
+                    workers=workers, executor=executor,
                     desc="behaviour (consensus RMSE)", progress=progress)
     return pd.concat([d[0] for d in done], ignore_index=True)
 
@@ -268,8 +277,13 @@ def _write_participant(r: ParticipantResult, folder: Path) -> None:
 
 def analyse_study(study: Study | str | os.PathLike, out: str | os.PathLike, *,
                   config: AnalysisConfig | None = None, workers: int = 1,
-                  progress: bool = False) -> Path:
+                  progress: bool = False, allow_incomplete: bool = False,
+                  dask_address: str | None = None) -> Path:
     """Analyse a study folder into ``out`` (replaced only once complete).
+
+    Damaged input (a cut, missing or mismatched trial log, an unbalanced
+    design) is an error, or with ``allow_incomplete`` its participants are
+    excluded and named (:func:`nirsflow.io.study_check.screen_study`).
 
     Parameters
     ----------
@@ -282,9 +296,14 @@ def analyse_study(study: Study | str | os.PathLike, out: str | os.PathLike, *,
     config : AnalysisConfig, optional
         Every parameter; the defaults are the paper's.
     workers : int, default=1
-        Participants analysed in parallel (processes).
+        Participants analysed in parallel (processes, each with
+        ``cores // workers`` BLAS threads).
     progress : bool, default=False
         Show a progress bar over participants.
+    dask_address : str, optional
+        Run the participants on this Dask scheduler instead (``tcp://HOST:PORT``;
+        the same :mod:`nirsflow.parallel` code path as the process pool; the
+        workers must see the study folder at the same path).
 
     Returns
     -------
@@ -300,11 +319,18 @@ def analyse_study(study: Study | str | os.PathLike, out: str | os.PathLike, *,
     """
     from .report import write_figures, write_tables
     from .report.html import write_report
-    from .stats import run_tests
+    from .report.tables import write_mixed_model_table
+    from .stats import mixed_group_model, order_tests, run_tests
 
     config = AnalysisConfig() if config is None else config
+    # the design: the config's [design] if it names one, else STUDY/study.toml's, else the paper's
+    explicit = config.design if "design" in config.model_fields_set else None
     if not isinstance(study, Study):
-        study = discover_study(study, roi_map=config.roi.map)
+        study = discover_study(study, roi_map=config.roi.map, design=explicit)
+    elif explicit is not None and study.design != explicit:
+        study = discover_study(study.root, roi_map=study.roi_map_path, design=explicit)
+    config = config.model_copy(update={"design": study.design})
+    study, excluded = screen_study(study, allow_incomplete=allow_incomplete)
     if workers < 1:
         raise UserError(f"--workers must be >= 1, got {workers}")
     beh_cfg = config.behaviour
@@ -315,19 +341,44 @@ def analyse_study(study: Study | str | os.PathLike, out: str | os.PathLike, *,
                         hint="give --out a folder outside the study")
 
     # behaviour first: cheap, and a bad log fails the run before the long fNIRS work
-    trials = study_trials(study, config=beh_cfg, workers=workers, progress=progress)
-    results = _map(partial(analyse_participant, roi_map=study.roi_map, config=config),
-                   list(study.participants), workers=workers, desc="fNIRS", progress=progress)
+    # one executor for both passes (nirsflow.parallel): serial, processes, or a Dask cluster
+    with executor_for(len(study.participants), workers=workers,
+                      dask_address=dask_address) as executor:
+        trials = study_trials(study, config=beh_cfg, progress=progress, executor=executor)
+        results = _map(partial(analyse_participant, roi_map=study.roi_map, config=config),
+                       list(study.participants), executor=executor,
+                       desc="fNIRS (preprocess, GLM, ROI betas)", progress=progress)
     roi = pd.concat([r.roi.assign(participant=r.id) for r in results], ignore_index=True)
-    measures = assemble_measures(trials, roi)
+    measures = assemble_measures(trials, roi, study.design)
+    if {"modality", "delay"} <= set(trials.columns):  # NASA-TLX per run, if the study has it
+        from .subjective import tlx_measures
+
+        tlx = tlx_measures(study, trials)
+        if len(tlx):
+            measures = pd.concat([measures, tlx], ignore_index=True)
     if measures.empty:
         raise UserError("no measure could be computed from the study", path=study.root)
-    tests = run_tests(measures, config.stats)
+    tests = run_tests(measures, config.stats, study.design)
+    logger.info("group statistics: %d tests on %d values (%s)", len(tests), len(measures),
+                study.design.describe())
+    # run order as a covariate (linear mixed model; nirsflow.stats._order): paper design only
+    order = order_tests(measures, trials) if study.design == PAPER_DESIGN else pd.DataFrame()
+    # the mixed-effects group model of the ROI betas ([stats] mixed_model; nirsflow.stats._mixed)
+    mixed = mixed_group_model(measures, study.design) if config.stats.mixed_model else None
 
     with atomic_dir(out) as tmp:
-        write_tables(measures, tests, tmp / "tables", config=config.stats)
+        write_tables(measures, tests, tmp / "tables", config=config.stats, design=study.design)
         trials.to_csv(tmp / "tables" / "trials.csv", index=False)
-        write_figures(measures, tests, tmp / "figures", config=config.stats)
+        from .subjective import tlx_table
+
+        tlx_t = tlx_table(measures)  # NASA-TLX beside Table II in the report
+        if tlx_t is not None:
+            tlx_t.to_csv(tmp / "tables" / "table_tlx.csv", index=False)
+        if len(order.columns):
+            order.to_csv(tmp / "tables" / "order_tests.csv", index=False)
+        if mixed is not None:
+            write_mixed_model_table(mixed, tmp / "tables")
+        write_figures(measures, tests, tmp / "figures", config=config.stats, design=study.design)
         for r in results:
             _write_participant(r, tmp / "participants" / r.id)
         atomic_write_text(tmp / "config.json", json.dumps({
@@ -339,5 +390,7 @@ def analyse_study(study: Study | str | os.PathLike, out: str | os.PathLike, *,
         }, indent=2, sort_keys=True) + "\n")
         write_report(tmp, study=study, results=results, trials=trials, measures=measures,
                      tests=tests, config=config)
-    logger.info("results written to %s", out)
+        note_exclusions(tmp, excluded)
+        write_marker(tmp, "analyse-study")
+    logger.debug("results written to %s", out)
     return out

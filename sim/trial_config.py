@@ -8,15 +8,18 @@ from TOML.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, model_validator
 
 from nirsflow.config import StrictModel
 
+from .camera import CameraConfig
 from .haptics import HapticConfig
 from .link import LinkConfig
 from .operator.config import OperatorConfig
 from .operator.davs_view import ExoCameraConfig
+from .splat.survey import SurveyConfig
 from .vehicle import VehicleConfig
 from .world import FacilityConfig, load_facility_config, preset
 from .world.config import PRESETS
@@ -44,8 +47,24 @@ class TrialConfig(StrictModel):
     link : LinkConfig
         How the condition's delay is split over the control and telemetry links.
     exocentric_camera : ExoCameraConfig
-        The exocentric modality's DAVS camera: the optimiser's weights and the
-        density of the map cloud it reasons over (:mod:`sim.operator.davs_view`).
+        The exocentric modality's DAVS camera: the optimiser's weights, the
+        density of the map cloud it reasons over (:mod:`sim.operator.davs_view`)
+        and the sizes of its renders (:mod:`sim.stations.exocentric`).
+    exo_map : {"mesh", "survey"}, default="mesh"
+        The map the exocentric station renders and DAVS reasons over:
+        ``"mesh"`` — flat Gaussians on points sampled from the facility's
+        mesh (:class:`sim.stations.maps.CloudMap`); ``"survey"`` — the map
+        built from the ROV camera's frames of a scripted survey
+        (:mod:`sim.splat.survey`, cached under ``$NIRSFLOW_CACHE_DIR`` or
+        ``~/.cache/nirsflow``), gated by what the delayed vehicle has reached.
+        ``"mesh"`` is the default because the survey map does not yet pass the
+        map checks (docs/simulator-trial.md).
+    survey : SurveyConfig
+        How the survey map is built (used when ``exo_map = "survey"``).
+    camera : CameraConfig
+        The ROV's forward camera (:mod:`sim.camera`): its field of view and
+        water; the egocentric view reaches as far as its turbidity lets it
+        (:mod:`sim.stations.egocentric`), and ``--render`` logs its frames.
     physics_hz : int, default=360
         Physics rate, Hz (≥ 200); a multiple of ``log_hz``, ``davs_hz`` and
         the operator's rate.
@@ -68,6 +87,9 @@ class TrialConfig(StrictModel):
     operator: OperatorConfig = Field(default_factory=OperatorConfig)
     link: LinkConfig = Field(default_factory=LinkConfig)
     exocentric_camera: ExoCameraConfig = Field(default_factory=ExoCameraConfig)
+    exo_map: Literal["mesh", "survey"] = "mesh"
+    survey: SurveyConfig = Field(default_factory=SurveyConfig)
+    camera: CameraConfig = Field(default_factory=CameraConfig)
     physics_hz: int = Field(360, ge=200)
     log_hz: int = Field(90, gt=0)
     davs_hz: int = Field(10, gt=0)
@@ -78,7 +100,8 @@ class TrialConfig(StrictModel):
     @model_validator(mode="after")
     def _check_rates(self) -> TrialConfig:
         op = self.operator.rate_hz
-        for name, rate in (("log_hz", self.log_hz), ("davs_hz", self.davs_hz), ("operator.rate_hz", op)):
+        for name, rate in (("log_hz", self.log_hz), ("davs_hz", self.davs_hz), ("operator.rate_hz", op),
+                           ("camera.rate_hz", self.camera.rate_hz)):
             ratio = self.physics_hz / rate
             if abs(ratio - round(ratio)) > 1e-9:
                 raise ValueError(f"physics_hz ({self.physics_hz}) must be a multiple of {name} ({rate})")

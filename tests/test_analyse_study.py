@@ -26,9 +26,9 @@ from cli.analyse_study import main as cli_main
 from nirsflow.config import AnalysisConfig
 from nirsflow.config.behaviour import BehaviourConfig
 from nirsflow.io.study_folder import discover_study
-from nirsflow.io.trial_log import TrialLogWriter
 from nirsflow.mbll import concentration_to_od
 from nirsflow.study import analyse_participant, analyse_study, assemble_measures, study_trials
+from sim.trial_log_writer import TrialLogWriter
 
 SFREQ = 10.0
 MODS = ("egocentric", "haptic", "exocentric")

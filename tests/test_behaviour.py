@@ -24,10 +24,10 @@ from nirsflow.io.trial_log import (
     HapticsStream,
     StateStream,
     TrialLog,
-    TrialLogWriter,
     ViewpointStream,
     read_trial_log,
 )
+from sim.trial_log_writer import TrialLogWriter
 
 LINE = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]])
 

@@ -44,8 +44,8 @@ def test_preprocess_writes_outputs(real_fnirs, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["preprocess", str(real_fnirs / SATURATED), "--out", str(out)]) == 0
     assert sorted(p.name for p in out.iterdir()) == sorted(
-        ["channels.tsv", "haemo.snirf", "qc.csv", "summary.json", "summary.txt"]
-    )
+        [".nirsflow-output.json", "channels.tsv", "haemo.snirf", "qc.csv", "summary.json", "summary.txt"]
+    )  # the output-policy marker (nirsflow.io.output) lets a later run recognise the folder
     printed = capsys.readouterr().out
     assert (out / "summary.txt").read_text() in printed
     assert "S5_D2" in printed and "saturated" in printed

@@ -1,40 +1,35 @@
-"""scripts/compare_with_paper.py and studies/subsea-davs/paper_values.toml.
+"""nirsflow.compare (the ``nirsflow compare`` command) and studies/subsea-davs/paper_values.toml.
 
 The paper's numbers are checked against the paper's own text (Table I parsed
 from the seed file, every claimed p and r found in section V); the simulated
 cells against a pandas groupby of ``measures.csv``; the verdict rules on
-hand-built tests tables whose verdicts follow from the rules by hand.
+hand-built tests tables whose verdicts follow from the rules by hand; the
+bootstrap's recomputed tests against ``run_tests`` on the same measures.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import re
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+import nirsflow.compare as cmp
+from cli.nirsflow_cmd import main as nirsflow_main
+from nirsflow.compare._format import PAIRS
+from nirsflow.stats import MODALITIES, run_tests
+
 ROOT = Path(__file__).resolve().parents[1]
 EXPECTED = ROOT / "studies" / "quick" / "expected"
 PAPER_TOML = ROOT / "studies" / "subsea-davs" / "paper_values.toml"
-SEED = ROOT.parent / "shared" / "seed" / "000_7a7189ef3d8d99e7.txt"
 
 
-def _load_script():
-    name = "compare_with_paper"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / "compare_with_paper.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod  # pydantic resolves the models' annotations through it
-    spec.loader.exec_module(mod)
-    return mod
-
-
-cmp = _load_script()
+def _main(argv: list[str]) -> int:
+    """``nirsflow compare ...`` without the bootstrap unless asked for."""
+    extra = [] if "--bootstrap" in argv else ["--bootstrap", "0"]
+    return nirsflow_main(["compare", *argv, *extra])
 
 
 @pytest.fixture(scope="module")
@@ -43,10 +38,9 @@ def paper():
 
 
 @pytest.fixture(scope="module")
-def seed_text() -> str:
-    if not SEED.is_file():
-        pytest.fail(f"the seed paper is not at {SEED}")
-    return SEED.read_text(encoding="utf-8")
+def seed_text(seed_paper) -> str:
+    """The seed paper (conftest's ``seed_paper``: skipped when it is absent)."""
+    return seed_paper.read_text(encoding="utf-8")
 
 
 # ---------------------------------------------------------------- paper values
@@ -132,7 +126,7 @@ def test_markdown_carries_the_cells():
     assert f"| {ref['mean'] / 109.52:.2f} |" in line
     rmse = _groupby("rmse_m").loc[(0.2, "haptic")]
     assert f"| 0.2 s | Haptic | — | {rmse['mean']:.3f} ± {rmse['std']:.3f} |" in text
-    for head in ("## (a)", "## (b)", "## (c)", "## (d)", "Summary: "):
+    for head in ("## (a)", "## (b)", "## (c)", "## (d)", "## (e)", "Summary (all claims): "):
         assert head in text
     assert text == cmp.compare(EXPECTED, PAPER_TOML)
 
@@ -193,7 +187,7 @@ def test_omnibus_verdicts(kind, p, verdict):
 
 def test_none_significant_over_every_roi():
     rows = [{"roi": roi, "a": a, "b": b, "estimate": 1.0, "p_adj": 0.5}
-            for roi in ("APFC", "LDLPFC", "RDLPFC") for a, b in cmp.PAIRS]
+            for roi in ("APFC", "LDLPFC", "RDLPFC") for a, b in PAIRS]
     claim = _claim(kind="none_significant", roi="*", lower=None, higher=None)
     got = cmp.evaluate_claim(claim, _tests(*rows), EMPTY)
     assert got["verdict"] == "reproduced" and "(9 tests)" in got["simulated"]
@@ -213,7 +207,7 @@ def test_delay_effect_verdicts(shift, p, verdict):
     measures = pd.DataFrame([
         {"participant": f"sub-0{i}", "modality": m, "delay": d, "measure": "completion_time_s",
          "roi": "", "value": 100.0 + i + (shift if d == 1.0 else 0.0)}
-        for i in (1, 2) for m in cmp.MODALITIES for d in (0.0, 1.0)])
+        for i in (1, 2) for m in MODALITIES for d in (0.0, 1.0)])
     tests = _tests({"measure": "completion_time_s", "roi": "", "delay": np.nan,
                     "test": "rm_anova:delay", "p": p})
     claim = cmp.Claim(id="X", section="V-A", measure="completion_time_s", kind="delay_effect",
@@ -229,34 +223,127 @@ def test_claims_of_the_quick_study():
     t = pd.read_csv(EXPECTED / "tests.csv")
     apfc = t[(t["measure"] == "hbo_beta") & (t["roi"] == "APFC") & (t["delay"] == 0.5)]
     pair = apfc[(apfc["a"] == "egocentric") & (apfc["b"] == "exocentric")].iloc[0]
-    expect = ("not reproduced" if pair["estimate"] >= 0 else
+    sign = pair["rank_diff"] if "rank_diff" in pair.index else pair["estimate"]
+    expect = ("not reproduced" if sign >= 0 else
               "reproduced" if pair["p_adj"] < 0.05 else "direction only")
     assert v.loc["C4", "verdict"] == expect
     fried = apfc[apfc["test"] == "friedman"].iloc[0]
     assert v.loc["C3", "verdict"] == ("reproduced" if fried["p"] < 0.05 else "not reproduced")
-    assert set(v["verdict"]) <= {"reproduced", "direction only", "not reproduced"}
+    assert set(v["verdict"]) <= {"reproduced", "size differs", "direction only",
+                                 "not reproduced"}
 
 
 # ---------------------------------------------------------------- command line
 def test_cli_writes_markdown_atomically(tmp_path, capsys):
     out = tmp_path / "cmp.md"
-    assert cmp.main([str(EXPECTED), "--out", str(out), "-q"]) == 0
+    assert _main([str(EXPECTED), "--paper", str(PAPER_TOML), "--out", str(out), "-q"]) == 0
     assert out.read_text(encoding="utf-8") == cmp.compare(EXPECTED, PAPER_TOML)
     assert capsys.readouterr().out == ""
     assert [p.name for p in tmp_path.iterdir()] == ["cmp.md"]
 
 
 def test_cli_errors_are_one_line(tmp_path, capsys):
-    assert cmp.main([str(tmp_path / "missing"), "-q"]) == 2
+    assert _main([str(tmp_path / "missing"), "--paper", str(PAPER_TOML), "-q"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "results folder not found" in err
-    assert cmp.main([str(tmp_path), "-q"]) == 2
+    assert _main([str(tmp_path), "--paper", str(PAPER_TOML), "-q"]) == 2
     assert "no measures.csv and tests.csv" in capsys.readouterr().err
     bad = tmp_path / "paper.toml"
     bad.write_text(PAPER_TOML.read_text(encoding="utf-8") + "\n[extra]\nx = 1\n",
                    encoding="utf-8")
     out = tmp_path / "cmp.md"
-    assert cmp.main([str(EXPECTED), "--paper", str(bad), "--out", str(out), "-q"]) == 2
+    assert _main([str(EXPECTED), "--paper", str(bad), "--out", str(out), "-q"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "extra" in err
     assert not out.exists()
+
+
+# ---------------------------------------------------------------- direction, size, class
+def test_direction_from_signed_ranks_not_estimate():
+    # zero-inflated outcome: the estimate (median-like) is 0 but W+ − W− says Ego < Exo
+    tests = _tests({"a": "egocentric", "b": "exocentric", "estimate": 0.0, "rank_diff": -21.0,
+                    "p": 0.01, "p_adj": 0.02})
+    assert cmp.evaluate_claim(_claim(), tests, EMPTY)["verdict"] == "reproduced"
+    tests = _tests({"a": "egocentric", "b": "exocentric", "estimate": -1.0, "rank_diff": 21.0,
+                    "p": 0.01, "p_adj": 0.02})
+    assert cmp.evaluate_claim(_claim(), tests, EMPTY)["verdict"] == "not reproduced"
+
+
+@pytest.mark.parametrize(("paper_r", "verdict"), [
+    (0.54, "reproduced"), (0.20, "size differs"), (None, "reproduced"),
+])
+def test_pair_size_against_simulated_interval(paper_r, verdict):
+    tests = _tests({"a": "egocentric", "b": "exocentric", "estimate": -1.0, "rank_diff": -50.0,
+                    "p": 0.01, "p_adj": 0.02, "effect_size": 0.6, "ci_low": 0.4,
+                    "ci_high": 0.8})
+    got = cmp.evaluate_claim(_claim(r=paper_r), tests, EMPTY)
+    assert got["verdict"] == verdict
+    if paper_r is not None:
+        assert ("inside" in got["simulated"]) == (verdict == "reproduced")
+
+
+def test_omnibus_size_against_simulated_interval():
+    tests = _tests({"test": "friedman", "statistic": 8.0, "p": 0.01, "effect_size": 0.3,
+                    "df1": 2, "ci_low": 0.2, "ci_high": 0.5})
+    ok = _claim(kind="omnibus", lower=None, higher=None, effect_size=0.25)
+    off = _claim(kind="omnibus", lower=None, higher=None, effect_size=0.05)
+    assert cmp.evaluate_claim(ok, tests, EMPTY)["verdict"] == "reproduced"
+    assert cmp.evaluate_claim(off, tests, EMPTY)["verdict"] == "size differs"
+
+
+def test_claim_classes(paper):
+    classes = {c.id: c.claim_class for c in paper.claims}
+    assert classes["C5"] == "implied" and classes["A13"] == "derived"
+    assert classes["A5"] == "stated"
+    assert _claim(basis="derived").claim_class == "derived"
+
+
+def test_paper_inconsistencies_found_from_the_numbers(paper):
+    found = cmp.paper_inconsistencies(paper)
+    assert any("average_speed_m_s: every 0.5 s cell repeats the 0.2 s cell" in x for x in found)
+    # n = χ²/(W (k − 1)) = 8.54 / (0.164 · 2) = 26.0
+    assert any("C3" in x and "n = 26.0" in x for x in found)
+    assert any("collision rate is headed '%'" in x for x in found)
+
+
+# ---------------------------------------------------------------- stability
+def test_bootstrap_tests_equal_run_tests(paper):
+    measures, _ = cmp.load_results(EXPECTED)
+    mine = cmp.claim_tests(measures, paper)
+    ref = run_tests(measures)
+    keys = ["measure", "roi", "delay", "test", "a", "b"]
+    merged = mine.merge(ref, on=keys, suffixes=("", "_ref"))
+    assert len(merged) == len(mine) > 20
+    for col in ("statistic", "p", "effect_size"):
+        np.testing.assert_allclose(merged[col], merged[f"{col}_ref"], rtol=1e-10, equal_nan=True)
+    pairs = merged[merged.test == "wilcoxon"]
+    np.testing.assert_allclose(pairs.p_adj, pairs.p_adj_ref, rtol=1e-10, equal_nan=True)
+    np.testing.assert_allclose(pairs.rank_diff, pairs.rank_diff_ref, equal_nan=True)
+
+
+def test_bootstrap_stability_seeded_and_bounded(paper):
+    measures, tests = cmp.load_results(EXPECTED)
+    obs = cmp.evaluate_claims(paper, tests, measures)
+    a = cmp.bootstrap_stability(paper, measures, obs, n_boot=4, seed=1)
+    assert a.equals(cmp.bootstrap_stability(paper, measures, obs, n_boot=4, seed=1))
+    assert list(a.id) == [c.id for c in paper.claims]
+    assert a.same_verdict.between(0, 1).all() and a.reproduced_share.between(0, 1).all()
+    # a clear delay effect keeps its verdict in every replicate
+    assert a.set_index("id").loc["A13", "same_verdict"] == 1.0
+
+
+def test_seed_stability_table():
+    v1 = pd.DataFrame({"id": ["X", "Y"], "verdict": ["reproduced", "not reproduced"]})
+    v2 = pd.DataFrame({"id": ["X", "Y"], "verdict": ["reproduced", "reproduced"]})
+    out = cmp.seed_stability({"s1": v1, "s2": v2})
+    assert out.reproduced_share.tolist() == [1.0, 0.5]
+    assert out.s2.tolist() == ["reproduced", "reproduced"]
+
+
+def test_cli_several_folders_and_calibrated(tmp_path):
+    out = tmp_path / "cmp.md"
+    assert _main([str(EXPECTED), str(EXPECTED), "--paper", str(PAPER_TOML), "--calibrated",
+                  "hbo_beta", "--out", str(out), "-q"]) == 0
+    text = out.read_text(encoding="utf-8")
+    assert "### Across study seeds" in text and "- calibrated, stated:" in text
+    assert "Calibrated measures" in text and "hbo_beta" in text

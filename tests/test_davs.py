@@ -411,3 +411,112 @@ def test_config_loads_from_toml(tmp_path):
     path.write_text("radius = 2.0\nr_cyl = 0.3\n")
     with pytest.raises(UserError, match="unknown key 'r_cyl'"):
         load_toml(path, DavsConfig)
+
+
+# ---------------------------------------------------------------- J_occ per cross-section
+
+def _plane(x: float, spacing: float, half: float, *, axis: int = 0) -> np.ndarray:
+    g = np.arange(-half, half + 1e-9, spacing)
+    a, b = np.meshgrid(g, g)
+    cols = [a.ravel(), b.ravel()]
+    cols.insert(axis, np.full(a.size, x))
+    return np.column_stack(cols)
+
+
+def test_surface_density_of_a_grid_is_its_points_per_square_metre():
+    from sim.davs import surface_density
+
+    for spacing in (0.25, 0.1):
+        got = surface_density(_plane(1.0, spacing, 2.0))
+        assert got == pytest.approx(1 / spacing**2, rel=0.15)
+    rng = np.random.default_rng(3)  # 4000 points scattered on a 4 m × 4 m square: 250 /m²
+    scattered = np.column_stack([np.zeros(4000), rng.uniform(-2, 2, (4000, 2))])
+    assert surface_density(scattered) == pytest.approx(250.0, rel=0.15)
+
+
+def test_cross_section_occlusion_is_one_for_a_wall_whatever_the_cloud_size():
+    from sim.davs import expected_crossing
+
+    wall = _plane(0.85, 0.25, 2.0)  # 16 points/m²: ρπr² = 4.5 points in the cylinder
+    expected = expected_crossing(16.0, 0.3)
+    far = np.random.default_rng(0).uniform(-3, 3, (20_000, 3)) + [0, 0, 20]
+    cand = np.array([[1.7, 0.0, 0.0], [-1.7, 0.0, 0.0]])
+    small = occlusion_cost(cand, ORIGIN, wall, cylinder_radius=0.3, expected_count=expected)
+    big = occlusion_cost(cand, ORIGIN, np.vstack([wall, far]), cylinder_radius=0.3,
+                         expected_count=expected)
+    assert_allclose(small, [1.0, 0.0])
+    assert_allclose(big, small)
+    # the paper's share is ~0.0003 for the same wall in the big cloud
+    assert occlusion_cost(cand, ORIGIN, np.vstack([wall, far]), cylinder_radius=0.3)[0] < 0.001
+    one = occlusion_cost(cand[:1], ORIGIN, np.array([[0.85, 0.0, 0.0]]), cylinder_radius=0.3,
+                         expected_count=expected)
+    assert one[0] == pytest.approx(1 / expected)
+    with pytest.raises(ValueError):
+        occlusion_cost(cand, ORIGIN, wall, cylinder_radius=0.3, expected_count=0.0)
+
+
+def test_paper_weights_keep_the_sight_line_clear_of_a_wall_in_a_large_cloud():
+    """α = 1 with J_occ per cross-section moves the camera off a wall; the share cannot."""
+    rng = np.random.default_rng(1)
+    wall = _plane(0.85, 0.25, 0.6)                     # a 1.2 m panel between camera and ROV
+    clutter = rng.uniform(-3.4, 3.4, (20_000, 3))
+    clutter = clutter[np.abs(clutter[:, 0]) > 2.5]      # far away, off every sight line
+    cloud = np.vstack([wall, clutter])
+    start = np.array([1.7, 0.0, 0.0])
+    ends = {}
+    for norm in ("cross_section", "share"):
+        davs = DavsOptimizer(DavsConfig(occlusion_normalisation=norm, local_radius=None))
+        davs.reset(position=start)
+        for _ in range(20):
+            view = davs.step(ORIGIN, cloud)
+        ends[norm] = occlusion_cost(view.position[None], ORIGIN, wall, cylinder_radius=0.3)[0]
+    assert ends["cross_section"] == 0.0
+    assert ends["share"] > 0.0  # the paper's normalisation stays behind the wall
+
+
+def test_a_few_floaters_do_not_make_the_camera_jump():
+    cloud = _plane(-1.5, 0.25, 3.0, axis=2)             # a floor 1.5 m below the ROV
+    davs = DavsOptimizer(DavsConfig())
+    for _ in range(10):
+        settled = davs.step(ORIGIN, cloud)
+    p = settled.position
+    floaters = ORIGIN + np.outer([0.3, 0.5, 0.7], p - ORIGIN) + [[0.02, 0, 0], [0, 0.02, 0], [0, 0, 0.02]]
+    view = davs.step(ORIGIN, np.vstack([cloud, floaters]))
+    assert np.linalg.norm(view.target - p) < 1.0  # stays near, though its line holds 3 floaters
+
+
+def test_paper_weights_keep_the_view_clear_along_the_small_route_on_a_surface_cloud():
+    """Replaying DAVS (α = 1) down the first 5.5 m of `small` on points sampled on its surfaces.
+
+    Truth from the facility's closed-form ray casts and distances. J_occ per
+    cross-section: the sight line is never blocked and the camera never inside
+    a solid; the paper's share form, same weights, loses the ROV behind a solid.
+    (On the camera-built survey map this does not hold yet: see docs/davs.md.)
+    """
+    import trimesh
+
+    from sim.world import build_facility, preset
+
+    fac = build_facility(preset("small"), 0)
+    pts, _ = trimesh.sample.sample_surface_even(fac.mesh, int(fac.mesh.area * 16), seed=0)
+    pts = np.asarray(pts)
+    pts = pts[fac.distance(pts) > -1e-3]  # drop faces hidden inside other solids
+    result = {}
+    for norm in ("cross_section", "share"):
+        davs = DavsOptimizer(DavsConfig(occlusion_normalisation=norm))
+        blocked = inside = 0
+        for i in range(183):
+            p_rov = fac.route.point_at(0.03 * i)[0]
+            view = davs.step(p_rov, pts)
+            r = view.rotation
+            assert_allclose(r @ r.T, np.eye(3), atol=1e-9)
+            assert np.linalg.det(r) == pytest.approx(1.0, abs=1e-9)
+            c = view.position
+            inside += fac.distance(c[None])[0] < 0
+            d = p_rov - c
+            length = np.linalg.norm(d)
+            hit = fac.raycast(c[None], (d / length)[None], max_dist=float(length))[0]
+            blocked += bool(np.isfinite(hit) and hit < length - 0.3)
+        result[norm] = (blocked / 183, inside / 183)
+    assert result["cross_section"][0] <= 0.01 and result["cross_section"][1] == 0.0
+    assert result["share"][0] > 0.5

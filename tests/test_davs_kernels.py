@@ -135,7 +135,13 @@ def test_candidate_costs_equal_the_separate_terms_to_the_bit():
     points = p_rov + rng.uniform(-3.0, 3.0, (700, 3))
     cand = p_rov + OFFSETS
     got = candidate_costs(cand, p_rov, points, None, cfg)
-    _assert_same_bits(got.occlusion, occlusion_cost(cand, p_rov, points, cylinder_radius=cfg.cylinder_radius))
+    from sim.davs import occlusion_expected_count
+
+    expected = occlusion_expected_count(points, cfg)
+    _assert_same_bits(got.occlusion, occlusion_cost(cand, p_rov, points, cylinder_radius=cfg.cylinder_radius,
+                                                    expected_count=expected))
+    share = candidate_costs(cand, p_rov, points, None, cfg.model_copy(update={"occlusion_normalisation": "share"}))
+    _assert_same_bits(share.occlusion, occlusion_cost(cand, p_rov, points, cylinder_radius=cfg.cylinder_radius))
     _assert_same_bits(got.entropy, entropy_reward(cand, p_rov, points, half_angle_deg=cfg.cone_half_angle_deg,
                                                   n_bins=cfg.depth_bins, depth_max=cfg.depth_max))
     _assert_same_bits(got.distance, distance_cost(cand, p_rov, radius=cfg.radius))

@@ -16,7 +16,6 @@ from numpy.testing import assert_allclose
 
 from nirsflow.io.schemas import SCHEMAS
 from nirsflow.io.trial_log import read_trial_log
-from sim.davs import look_at
 from sim.operator import (
     Centerline,
     OperatorConfig,
@@ -26,13 +25,13 @@ from sim.operator import (
     quat_to_matrix,
 )
 from sim.operator.davs_view import (
-    OCCLUSION_WEIGHT,
     DavsCamera,
     ExoCameraConfig,
     MapCloud,
     map_cloud_for,
 )
 from sim.operator.perception import camera_sees, hidden_margin_axes
+from sim.stations import CloudMap, ExocentricStation, StationContext
 from sim.trial import TrialConfig, TrialSpec, run_trial
 from sim.world import Facility, Route, box, cylinder, preset
 
@@ -202,67 +201,115 @@ def test_hidden_margin_axes_flags_the_margins_set_by_unseen_surfaces():
                                                               True, False]
 
 
-def _operator(facility, route=((0, 0, 0), (6, 0, 0))):
+class _Writer:
+    """Takes the station's log calls (the station's topics are tested with a real log below)."""
+
+    def __init__(self):
+        self.calls = []
+
+    def viewpoint(self, *args, **kwargs):
+        self.calls.append("viewpoint")
+
+    def sync(self, *args, **kwargs):
+        self.calls.append("sync")
+
+    def image(self, *args, **kwargs):
+        self.calls.append("image")
+
+
+def _station(facility, exo_map=None):
+    ctx = StationContext(facility=facility, config=TrialConfig(), half_extents=HALF, telemetry_s=0.0,
+                         n_actuators=8)
+    return ExocentricStation(ctx, exo_map=exo_map)
+
+
+def _operator(facility, station, *, round_trip_s=0.0, route=((X0 + 0.5, 0, 0), (X1 - 0.5, 0, 0))):
     return SyntheticOperator(
-        "exocentric", facility, Centerline(np.asarray(route, float)), target_center=[6, 0, 0],
+        "exocentric", facility, Centerline(np.asarray(route, float)), target_center=list(route[-1]),
         config=OperatorConfig(), traits=OperatorTraits(), rng=np.random.default_rng(0),
-        round_trip_s=0.0, half_extents=HALF, camera_offset=[0.2, 0, 0],
+        round_trip_s=round_trip_s, half_extents=HALF, camera_offset=[0.23, 0, 0], view=station.view,
     )
 
 
-def _run(op, eye, *, p=(0.0, 0.0, 0.0), frames=1):
-    """Show the operator the vehicle at ``p`` (heading +x) from a camera at ``eye`` for ``frames``
-    view frames (after its reaction time); yield after each frame."""
+def _hover(station, op, p, seconds=6.0):
+    """The vehicle held at ``p`` (heading +x); the station at 10 Hz, the operator at 30 Hz.
+
+    Returns the commands issued and the margins judged after the first second.
+    """
     p = np.asarray(p, float)
-    tel = Telemetry(0, p, np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), 0.0, False)
-    if eye is not None:
-        op.see_viewpoint(0, position=eye, rotation=look_at(eye, p), half_angle_deg=60.0)
-    first = math.ceil(op.traits.reaction_time_s * 30) + 1  # the telemetry reaches the eye one RT late
-    for k in range(first + 3 * frames):
-        op.update(round(k * 1e9 / 30), tel)
-        if k >= first and (k - first) % 3 == 2:
-            yield op
+    cmds, margins, writer = [], [], _Writer()
+    for k in range(int(30 * seconds)):
+        t = round(k * 1e9 / 30)
+        tel = Telemetry(t, p, np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), 0.0, False)
+        if k % 3 == 0:
+            station.tick(t, t, tel, writer=writer, operator=op)
+        cmds.append(op.update(t, tel))
+        margins.append(op.last_margins.copy())
+    assert "viewpoint" in writer.calls
+    return np.array(cmds[30:]), np.array(margins[30:])
 
 
-def _watch(op, eye, *, p=(0.0, 0.0, 0.0)):
-    """The operator's look at the vehicle at ``p`` from a camera at ``eye``: preview, hidden, margins."""
-    for _ in _run(op, eye, p=p):
-        pass
-    return op.last_preview_m, op.last_hidden.copy(), op.last_margins.copy()
+def test_exocentric_perception_reads_the_map_render_not_the_facility(corridor):
+    station = _station(corridor)
+    op = _operator(corridor, station)
+    _hover(station, op, [0.0, 0.0, 0.0], seconds=1.5)
+    tel = Telemetry(0, np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), 0.0, False)
+    ahead = np.array([[s, 0.0, 0.0] for s in (3.0, 2.25, 1.5, 0.9, 0.45)])
+    look = station.view.look(tel, ahead)
+    # the points it reads are the map's Gaussians, on the corridor's surfaces
+    pts = station.last_frame.points
+    assert len(pts) > 300
+    assert np.abs(corridor.distance(pts)).max() < 1e-6
+    # the side walls it shows, at their true distance beyond the box (the map's grid: ~6 cm)
+    seen_sides = np.isfinite(look.margins[[2, 3]])
+    assert seen_sides.any()
+    assert_allclose(look.margins[[2, 3]][seen_sides], W - HALF[1], atol=0.07)
+    assert look.visible.all()  # the route ahead is open water in the map too
+    # a panel across the corridor at x = 1.2 m that only the MAP holds (a floater): the route
+    # beyond it is hidden, the route before it seen, and the front margin is the panel's
+    yy, zz = np.meshgrid(np.arange(-W, W, 0.1), np.arange(-H, H, 0.1))
+    panel = np.c_[np.full(yy.size, 1.2), yy.ravel(), zz.ravel()]
+    full = station.map
+    floater = CloudMap(np.vstack([full.points, panel]), scale_m=full.scale_m,
+                       normals=np.vstack([full.normals, np.tile([-1.0, 0, 0], (len(panel), 1))]),
+                       cloud_points=full.cloud_points)
+    station2 = _station(corridor, floater)
+    op2 = _operator(corridor, station2)
+    _hover(station2, op2, [0.0, 0.0, 0.0], seconds=1.5)
+    look2 = station2.view.look(tel, ahead)
+    assert look2.visible.tolist() == [False, False, False, True, True]
+    assert look2.margins[0] == pytest.approx(1.2 - HALF[0], abs=0.07)
+    assert look.margins[0] > 3.0  # without the floater the front is the far end wall
+    # no frame yet: nothing seen
+    fresh = _operator(corridor, _station(corridor))
+    blind = fresh.view_model.look(tel, ahead)
+    assert not blind.visible.any() and np.isinf(blind.margins).all()
 
 
-def test_exocentric_preview_shrinks_when_the_camera_cannot_see_the_route(corridor):
-    behind = np.array([-1.7, 0.0, 0.0])
-    preview, hidden, _ = _watch(_operator(corridor), behind)
-    assert preview == pytest.approx(3.0)  # the whole 3 m preview is in sight
-    assert not hidden[2] and not hidden[3]  # the side walls beside the vehicle are seen
-    # a panel across the corridor at x = 1.2 m hides the route beyond it from the camera:
-    # of the preview points 0.45, 0.9, 1.5, 2.25, 3.0 m ahead only the first two stay in sight
-    panel = box([1.2, 0.0, 0.0], [0.02, W, H], label="panel")
-    preview, _, _ = _watch(_operator(_corridor(panel)), behind)
-    assert preview == pytest.approx(0.9)
-    # a camera ahead of the vehicle, looking back at it: the route beyond the camera is
-    # behind it (outside the view cone), the points between camera and vehicle are seen
-    preview, _, _ = _watch(_operator(corridor), np.array([1.7, 0.0, 0.0]))
-    assert preview == pytest.approx(1.5)
-    # no picture yet: nothing of the route is seen, every margin is judged unseen
-    preview, hidden, margins = _watch(_operator(corridor), None)
-    assert preview == 0.0
-    assert np.all(hidden[np.isfinite(margins)])
-
-
-def test_margins_the_camera_cannot_see_carry_the_egocentric_error(corridor):
-    # a camera inside the left wall sees nothing; one behind the vehicle sees its surroundings
-    frames = 600  # 60 s of 10 Hz frames (OU τ = 2 s: ~30 independent looks per axis)
-    cfg = OperatorConfig()
-    for eye, sd in ((np.array([-1.7, 0.0, 0.0]), cfg.exocentric.margin_error_rel),
-                    (np.array([0.0, W + T / 2, 0.0]), cfg.egocentric.margin_error_rel)):
-        op = _operator(corridor)
-        logs = [o.last_margins[[2, 3]] for o in _run(op, eye, frames=frames)]  # left, right
-        assert np.all(op.last_hidden[[2, 3]] == (eye[1] > W))
-        true = W - HALF[1]  # the side walls beside the vehicle's box
-        err = np.log(np.array(logs) / (cfg.exocentric.distance_scale * true))
-        assert np.std(err) == pytest.approx(sd, rel=0.3)
+def test_a_hole_in_the_map_over_a_tight_place_changes_the_exocentric_operator():
+    """Same facility, same seeds; only the map differs. Perception that read the true mesh
+    would judge, and fly, the two alike."""
+    pinch = box([1.5, W - 0.475, 0.0], [0.5, 0.475, H], label="pinch")  # its face at y = 0.55
+    facility = _corridor(pinch)
+    full = CloudMap.from_facility(facility)
+    holed = full.without([1.5, 0.55, 0.0], 0.9)
+    assert len(holed.points) < len(full.points)
+    gap = 0.55 - HALF[1]  # true left margin beside the pinch, 0.26 m
+    out = {}
+    for name, exo_map in (("full", full), ("holed", holed)):
+        station = _station(facility, exo_map)
+        op = _operator(facility, station, round_trip_s=1.0)
+        cmds, margins = _hover(station, op, [1.5, 0.0, 0.0])
+        tel = Telemetry(0, np.array([1.5, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), 0.0, False)
+        out[name] = (cmds, margins, station.view.look(tel, np.zeros((0, 3))).margins)
+    # the complete map shows the pinch's face at its distance; the holed map shows nothing there
+    assert out["full"][2][2] == pytest.approx(gap, abs=0.07)
+    assert out["holed"][2][2] > 0.9
+    judged_full, judged_holed = np.median(out["full"][1][:, 2]), np.median(out["holed"][1][:, 2])
+    assert judged_full < 0.4 < judged_holed  # judged 0.74 × 0.26 m with the complete map
+    # and the operator flies differently: the commands differ by far more than motor noise
+    diff = np.abs(out["full"][0].mean(axis=0) - out["holed"][0].mean(axis=0))
+    assert diff.max() > 0.1
 
 
 # --- the trial ----------------------------------------------------------------------------
@@ -286,8 +333,8 @@ def test_exocentric_trial_logs_davs_viewpoints_at_10_hz(tmp_path):
         validator.validate(m)
     assert {m["candidates"] for m in msgs} == {192}
     cost = {k: np.array([m["cost"][k] for m in msgs]) for k in msgs[0]["cost"]}
-    # J = α·J_occ − β·J_ent + γ·J_smooth + δ·J_dist: the paper's β, γ, δ (III-B), our α
-    assert_allclose(cost["total"], OCCLUSION_WEIGHT * cost["occlusion"] - 0.3 * cost["entropy"]
+    # J = α·J_occ − β·J_ent + γ·J_smooth + δ·J_dist with the paper's α, β, γ, δ (III-B)
+    assert_allclose(cost["total"], 1.0 * cost["occlusion"] - 0.3 * cost["entropy"]
                     + 0.8 * cost["smoothness"] + 0.5 * cost["distance"], atol=1e-12)
     assert np.all((cost["occlusion"] >= 0) & (cost["occlusion"] <= 1))
     assert np.all((cost["entropy"] >= 0) & (cost["entropy"] <= 1 + 1e-12))
@@ -307,3 +354,56 @@ def test_exocentric_trial_logs_davs_viewpoints_at_10_hz(tmp_path):
     assert len(changes) >= 1 and changes.t.iloc[0] == pytest.approx(vp.t[0])
     assert all(np.min(np.abs(vp.t - t)) < 1e-9 for t in changes.t)
     assert changes.detail.str.fullmatch(r"candidate=\d+/192").all()
+
+
+# --- the survey map in the station (TrialConfig.exo_map = "survey") -------------------------
+
+
+class _SeeingOperator:
+    def __init__(self):
+        self.frames = []
+
+    def see_frame(self, frame):
+        self.frames.append(frame)
+
+
+def _survey_of(facility):
+    """A survey map of the corridor without building one: the mesh stand-in's Gaussians, each
+    assigned to the survey keyframe whose station covers its x (keyframes at arc 0, 3.5, 7 m,
+    i.e. x = −3.5, 0, 3.5; a Gaussian at x ≥ 2.5 belongs to the last)."""
+    from sim.splat.survey import SurveyMap, TimedMap
+
+    g = CloudMap.from_facility(facility).gmap
+    x = g.means.detach().numpy()[:, 0]
+    keyframe_of = np.where(x < -1.0, 0, np.where(x < 2.5, 1, 2)).astype(np.int64)
+    arcs = np.array([0.0, 3.5, 7.0])
+    stamps = np.round(arcs[keyframe_of] / 0.3 * 1e9).astype(np.int64)
+    return SurveyMap(TimedMap(g, stamps), keyframe_of, arcs)
+
+
+def test_the_survey_map_shows_only_what_the_delayed_vehicle_had_reached(corridor):
+    from sim.stations import TimedMapSource
+
+    src = TimedMapSource(_survey_of(corridor), route=corridor.route)
+    station = _station(corridor, src)
+    op, writer = _SeeingOperator(), _Writer()
+    q = np.array([0.0, 0.0, 0.0, 1.0])
+    # at t = 1 s the (delayed) vehicle is at x = 0 (arc 3.5 m): keyframes 0 and 1 are seen
+    tel = Telemetry(10**9, np.zeros(3), q, np.zeros(3), 0.0, False)
+    station.tick(10**9, 10**9, tel, writer=writer, operator=op)
+    shown = op.frames[-1].points
+    assert len(shown) > 100 and shown[:, 0].max() < 2.5
+    assert station.davs.cloud.points[:, 0].max() < 2.5
+    # at t = 2 s it has reached x = 3.6 (arc 7.1 m): the far end (x ≥ 2.5) now shows
+    tel2 = Telemetry(2 * 10**9, np.array([3.6, 0.0, 0.0]), q, np.zeros(3), 0.0, False)
+    station.tick(2 * 10**9, 2 * 10**9, tel2, writer=writer, operator=op)
+    assert op.frames[-1].points[:, 0].max() > 5.0
+    assert station.davs.cloud.points[:, 0].max() > 5.0
+    # a Gaussian observed after t is not rendered at t: a view of the far end at t = 1.5 s
+    far = src.gaussians_near(int(1.5e9), [4.0, 0.0, 0.0], 3.5)
+    assert len(far) > 0 and far.means[:, 0].max().item() < 2.5
+    assert src.gaussians_near(2 * 10**9, [4.0, 0.0, 0.0], 3.5).means[:, 0].max().item() > 5.0
+    # the same frame through the stand-in (every Gaussian observed from the start) shows the far end
+    mesh = _station(corridor)
+    mesh.tick(10**9, 10**9, tel, writer=writer, operator=op)
+    assert op.frames[-1].points[:, 0].max() > 3.0

@@ -3,11 +3,20 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
+from matplotlib.colors import LogNorm
 from numpy.testing import assert_allclose
 from test_tables import make_measures
 
-from nirsflow.report.figures import fig4_rmse, fig5_heatmap, fig6_boxplots, write_figures
+from nirsflow.report.figures import (
+    fig4_rmse,
+    fig5_heatmap,
+    fig6_boxplots,
+    figure_captions,
+    write_figures,
+)
+from nirsflow.report.tables import write_tables
 from nirsflow.stats import MODALITIES, run_tests
 
 
@@ -46,10 +55,88 @@ def test_fig5_grid_holds_p_adj_and_r(study):
                 & (tests.a == "haptic")].iloc[0]
     grid_p = ax_p.images[0].get_array()
     grid_r = ax_r.images[0].get_array()
-    assert_allclose(grid_p[2, 2], -np.log10(row.p_adj))
+    assert_allclose(grid_p[2, 2], row.p_adj)  # the colour is p_adj itself (log norm)
+    assert isinstance(ax_p.images[0].norm, LogNorm)
     assert_allclose(grid_r[2, 2], row.effect_size)
     texts = {t.get_text() for t in ax_r.texts}
     assert f"{row.effect_size:.2f}*" in texts  # significant cell starred
+
+
+def _cell_texts(ax) -> dict[tuple[int, int], str]:
+    return {(round(t.get_position()[1]), round(t.get_position()[0])): t.get_text()
+            for t in ax.texts}
+
+
+def test_fig5_cells_print_the_p_adj_and_r_of_tests_csv(study, tmp_path):
+    """Every cell's text is the BH-adjusted p (left) or r (right) of its row in tests.csv."""
+    m, tests = study
+    write_tables(m, tests, tmp_path)
+    csv = pd.read_csv(tmp_path / "tests.csv", keep_default_na=False, na_values=[""])
+    fig = fig5_heatmap(tests)
+    ax_p, ax_r = fig.axes[0], fig.axes[1]
+    rows = [t.get_text() for t in ax_p.get_yticklabels()]
+    cols = [t.get_text() for t in ax_p.get_xticklabels()]
+    assert cols == ["0.0", "0.2", "0.5", "1.0"]
+    assert ax_p.get_xlabel() == "Communication delay (s)"
+    abbrev = {"Ego": "egocentric", "Hap": "haptic", "Exo": "exocentric"}
+    got_p, got_r = _cell_texts(ax_p), _cell_texts(ax_r)
+    assert len(got_p) == len(rows) * len(cols) == 24
+    for i, label in enumerate(rows):
+        roi, pair = label.split(" · ")
+        a, b = (abbrev[x] for x in pair.split("–"))
+        for j, delay in enumerate(cols):
+            r = csv[(csv.measure == "hbo_beta") & (csv.roi == roi) & (csv.a == a)
+                    & (csv.b == b) & np.isclose(csv.delay, float(delay))
+                    & (csv.test == "wilcoxon")].iloc[0]
+            star = "*" if r.p_adj < 0.05 else ""
+            p_text = "<.001" if r.p_adj < 0.001 else f"{r.p_adj:.3f}"
+            assert got_p[(i, j)] == p_text + star, (label, delay)
+            assert got_r[(i, j)] == f"{r.effect_size:.2f}" + star, (label, delay)
+    bars = [a for a in fig.axes[2:]]
+    assert [b.get_ylabel() for b in bars] == ["p (BH), log scale", "r = |Z|/√N"]
+    assert not [t for t in fig.texts if t.get_gid() == "note"]  # effects exist: no note
+
+
+def test_fig5_and_fig6_say_when_nothing_is_significant():
+    m = make_measures(n=10, seed=9, hbo_effect=0.0, with_behaviour=False)
+    tests = run_tests(m)
+    assert (tests.loc[tests.test == "wilcoxon", "p_adj"] >= 0.05).all()
+    for fig in (fig5_heatmap(tests), fig6_boxplots(m, tests)):
+        notes = [t.get_text() for t in fig.texts if t.get_gid() == "note"]
+        assert len(notes) == 1 and notes[0].startswith("No contrast significant"), notes
+    smallest = tests.loc[tests.test == "wilcoxon", "p_adj"].min()
+    (note,) = [t.get_text() for t in fig5_heatmap(tests).texts if t.get_gid() == "note"]
+    assert f"smallest p_adj = {smallest:.3f}" in note
+
+
+def test_fig6_points_are_the_participants_betas_in_umol_per_l(study):
+    m, tests = study
+    fig = fig6_boxplots(m, tests)
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == "HbO GLM β (µmol/L)"
+    points = np.concatenate([c.get_offsets()[:, 1] for c in ax.collections])
+    cell = m[(m.measure == "hbo_beta") & (m.roi == "APFC") & (m.delay == 0.5)]
+    expect = np.concatenate([cell.loc[cell.modality == mod, "value"].to_numpy()
+                             for mod in MODALITIES]) * 1e6
+    assert_allclose(points, expect, rtol=1e-12)
+
+
+def test_every_axis_has_its_unit(study):
+    m, tests = study
+    ax4 = fig4_rmse(m, tests).axes[0]
+    assert (ax4.get_xlabel(), ax4.get_ylabel()) == ("Communication delay (s)",
+                                                    "Trajectory RMSE (m)")
+    assert fig5_heatmap(tests).axes[1].get_xlabel() == "Communication delay (s)"
+    assert fig6_boxplots(m, tests).axes[0].get_ylabel().endswith("(µmol/L)")
+
+
+def test_captions_follow_the_papers_figure_titles(study):
+    _, tests = study
+    caps = figure_captions(tests)
+    assert caps["fig4_rmse"].startswith("Figure 4. Trajectory deviation (RMSE, m) from the "
+                                        "centerline across delay levels")
+    assert caps["fig5_heatmap"].startswith("Figure 5. Heatmap of BH-adjusted p-values")
+    assert "at 0.5 s delay" in caps["fig6_boxplots"]  # the focus delay of this result
 
 
 def test_fig6_focus_delay_and_brackets(study):

@@ -55,7 +55,9 @@ def real_haemo(real_fnirs):
 def test_real_recording_matches_mne_nirs_run_glm(real_haemo, ours, theirs):
     from mne_nirs.statistics import run_glm
 
-    cfg = GLMConfig(method=ours, ar_order=1, short_channels="none")
+    # the solvers' own (model-based) SE are what MNE-NIRS computes
+    cfg = GLMConfig(method=ours, ar_order=1, short_channels="none", inference="model",
+                    trim_filter_edges=False, ar_loading=0.0)
     design = make_design_matrix(real_haemo, None, cfg)
     assert list(design.columns) == ["1", "2", "drift_1", "constant"]
     # bins=10**6: no quantisation of the AR(1) coefficient (its default bins it by 1/n_channels)

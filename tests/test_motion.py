@@ -228,3 +228,48 @@ def test_user_errors(real_fnirs, clean_od):
         wavelet_correct(np.zeros((1, 200)), wavelet="nope")
     with pytest.raises(UserError, match="iqr must be positive"):
         wavelet_correct(np.zeros((1, 200)), iqr=0)
+
+
+# --- the wavelet step checked (issue 13, point 6) -------------------------------------
+
+
+def test_iqr_rule_zeroes_the_gaussian_tail_share():
+    """On white Gaussian noise (no padding) each fine level loses P(|z| > 0.6745 + 2k·0.6745).
+
+    The fences Q1 - k·IQR, Q3 + k·IQR of a normal are ±(0.6745 + 1.349 k) σ, so
+    k = 1.5 zeroes 0.70 % of the coefficients and k = 3 0.00023 % (scipy.stats.norm).
+    """
+    from scipy.stats import norm
+
+    from nirsflow.motion._wavelet import _threshold
+
+    x = np.random.default_rng(11).normal(size=(8, 2**14))
+    _, details = _forward(x, "db2", 14 - 4)
+    for k in (1.5, 3.0):
+        expected = 2 * norm.sf(norm.ppf(0.75) * (1 + 2 * k))
+        for j in (1, 2, 3):  # coefficients of one phase are independent at these levels
+            d = details[j - 1]
+            share = float(np.mean(_threshold(d, d.shape[-1], k) == 0))
+            sd = np.sqrt(expected * (1 - expected) / d.size) * np.sqrt(2**j)  # phases overlap
+            assert abs(share - expected) < 5 * sd + 2e-5, (k, j, share, expected)
+
+
+def test_wavelet_on_real_recordings_change_and_artifact_reduction(clean_od):
+    """The Homer3 default (k = 1.5) against k = 5 on the real clean segment.
+
+    Measured (docs/signal-processing.md, "The wavelet step, checked"): k = 1.5
+    changes the clean segment by 26 % RMS and its 0.04-0.15 Hz band by 32 %,
+    and reduces injected spikes 3.1x; k = 5 changes it by 11 % (3 % in band)
+    and reduces the spikes 2.7x.
+    """
+    x = clean_od.get_data()
+    xc = x - x.mean(axis=1, keepdims=True)
+    spikes = _spikes(x, clean_od.info["sfreq"], np.random.default_rng(7))
+    out = {}
+    for k in (1.5, 5.0):
+        clean = wavelet_correct(x, iqr=k)
+        spiky = wavelet_correct(x + spikes, iqr=k)
+        out[k] = (_rms(clean - x) / _rms(xc), _rms(spikes) / _rms(spiky - x))
+    assert 0.20 < out[1.5][0] < 0.32 and 0.08 < out[5.0][0] < 0.15
+    assert out[1.5][1] > 2.8 and out[5.0][1] > 2.4
+    assert out[1.5][0] > 2 * out[5.0][0]  # the wider band keeps more of the clean signal

@@ -10,6 +10,7 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
+from scipy.spatial.transform import Rotation
 
 from sim.operator import (
     Centerline,
@@ -31,6 +32,8 @@ from sim.operator import (
     view_rays,
     yaw_of,
 )
+from sim.operator.davs_view import ExoCameraConfig
+from sim.stations import CloudMap, MapRenderer
 
 HALF = np.array([0.23, 0.29, 0.13])  # BlueROV2 Heavy frame, half extents (m)
 
@@ -51,6 +54,36 @@ class Corridor:
             t = np.where(t > 0, t, np.inf)
             best = np.minimum(best, t)
         return np.where(best <= max_dist, best, np.inf)
+
+
+def _corridor_map(corridor: Corridor, spacing: float = 0.125) -> CloudMap:
+    """The corridor's walls, floor and ceiling as a map of flat Gaussians on a grid (the DAVS view's map)."""
+    xs = np.arange(corridor.back, corridor.length + 1e-9, spacing)
+    ys = np.arange(-corridor.w, corridor.w + 1e-9, spacing)
+    zs = np.arange(-corridor.h, corridor.h + 1e-9, spacing)
+    pts, normals = [], []
+    for side in (-1.0, 1.0):
+        X, Z = np.meshgrid(xs, zs)
+        pts.append(np.c_[X.ravel(), np.full(X.size, side * corridor.w), Z.ravel()])
+        normals.append(np.tile([0.0, -side, 0.0], (X.size, 1)))
+        X, Y = np.meshgrid(xs, ys)
+        pts.append(np.c_[X.ravel(), Y.ravel(), np.full(X.size, side * corridor.h)])
+        normals.append(np.tile([0.0, 0.0, -side], (X.size, 1)))
+    return CloudMap(np.vstack(pts), scale_m=0.6 * spacing, normals=np.vstack(normals))
+
+
+class _MapCamera:
+    """The exocentric station's perception render of a map, for an operator fed by hand."""
+
+    def __init__(self, corridor: Corridor) -> None:
+        self.map = _corridor_map(corridor)
+        self.renderer = MapRenderer(ExoCameraConfig())
+
+    def show(self, op, t_ns: int, *, centre, eye, rotation) -> None:
+        quat = Rotation.from_matrix(np.asarray(rotation, float)).as_quat()  # x, y, z, w
+        near = self.map.gaussians_near(t_ns, centre, 4.5)
+        op.see_frame(self.renderer.perception_frame(near, t_ns=t_ns, eye=eye, rotation=rotation,
+                                                    orientation=quat))
 
 
 # --- noise ---------------------------------------------------------------------------
@@ -237,6 +270,7 @@ def _fly(modality, delay, seed=0, walls=0.6, t_end=40.0):
         traits=OperatorTraits(), rng=rng, round_trip_s=delay, half_extents=HALF,
         camera_offset=[0.2, 0, 0], haptic=law,
     )
+    camera = _MapCamera(facility) if modality == "exocentric" else None
     dt = 1 / cfg.rate_hz
     pos, yaw, vel = np.array([0.0, 0.25, 0.0]), 0.0, np.zeros(3)
     from sim.link import DelayLine
@@ -255,8 +289,10 @@ def _fly(modality, delay, seed=0, walls=0.6, t_end=40.0):
         tel = down.receive(t_ns)
         if modality == "exocentric" and tel is not None and k % 3 == 0:  # 10 Hz camera, 1 m behind
             rot = quat_to_matrix(tel.orientation)
-            op.see_viewpoint(tel.t_ns, position=tel.position - rot[:, 0], rotation=rot, half_angle_deg=60.0)
-        cmd = op.update(t_ns, tel, None if tel is None else tel.intensity)
+            camera.show(op, tel.t_ns, centre=tel.position, eye=tel.position - rot[:, 0], rotation=rot)
+        # only the haptic station's suit delivers cues (Station.felt: None elsewhere)
+        felt = tel.intensity if tel is not None and modality == "haptic" else None
+        cmd = op.update(t_ns, tel, felt)
         up.send(t_ns, cmd)
         applied = up.receive(t_ns)
         if applied is None:
@@ -317,8 +353,10 @@ def _phases_down_a_corridor(modality, *, round_trip_s, walls, camera_offset=None
     (world frame), looking along +x.
     """
     cfg = OperatorConfig()
+    corridor = Corridor(w=walls, h=0.5, length=22.0)
+    camera = _MapCamera(corridor) if camera_offset is not None else None
     op = SyntheticOperator(
-        modality, Corridor(w=walls, h=0.5, length=22.0), Centerline([[0, 0, 0], [20, 0, 0]]),
+        modality, corridor, Centerline([[0, 0, 0], [20, 0, 0]]),
         target_center=[20, 0, 0], config=cfg, traits=OperatorTraits(),
         rng=np.random.default_rng(seed), round_trip_s=round_trip_s, half_extents=HALF,
         camera_offset=[0.2, 0, 0],
@@ -329,8 +367,7 @@ def _phases_down_a_corridor(modality, *, round_trip_s, walls, camera_offset=None
         pos = np.array([2.0 + 0.5 * k * dt, 0.0, 0.0])
         tel = Telemetry(t_ns, pos, np.array([0.0, 0, 0, 1]), np.array([0.5, 0, 0]), 0.0, False, np.zeros(8))
         if camera_offset is not None and k % 3 == 0:  # 10 Hz camera frames
-            op.see_viewpoint(t_ns, position=pos + np.asarray(camera_offset), rotation=np.eye(3),
-                             half_angle_deg=60.0)
+            camera.show(op, t_ns, centre=pos, eye=pos + np.asarray(camera_offset), rotation=np.eye(3))
         op.update(t_ns, tel, None)
         phases.append(op.last_phase)
     return np.mean([p == "wait" for p in phases]), np.mean([p != "continuous" for p in phases])
@@ -350,3 +387,22 @@ def test_move_and_wait_only_where_the_tight_place_is_not_in_view():
     # below a 0.75 s round trip, or where the place is not tight, control stays continuous
     assert _phases_down_a_corridor("egocentric", round_trip_s=0.5, walls=0.5) == (0.0, 0.0)
     assert _phases_down_a_corridor("egocentric", round_trip_s=1.0, walls=0.8) == (0.0, 0.0)
+
+
+def test_the_onboard_view_sees_no_farther_than_the_water_lets_the_camera():
+    from sim.operator import OnboardCameraView, visibility_range_m
+
+    # Koschmieder: V = 3.912 / β (the meteorological visibility, contrast threshold 0.02)
+    assert visibility_range_m(0.5, max_m=100.0) == pytest.approx(3.912 / 0.5, rel=1e-3)
+    assert visibility_range_m(0.0) == 6.0 and visibility_range_m(0.01) == 6.0
+    corridor = Corridor(w=0.6, h=0.5, length=3.0)  # end wall 2.8 m ahead of the camera at x = 0.2
+    cfg = OperatorConfig().egocentric
+    tel = Telemetry(0, np.zeros(3), np.array([0.0, 0, 0, 1]), np.zeros(3), 0.0, False)
+    ahead = np.array([[2.5, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    clear = OnboardCameraView(corridor, cfg, camera_offset=[0.2, 0, 0], half_extents=HALF, range_m=6.0)
+    murky = OnboardCameraView(corridor, cfg, camera_offset=[0.2, 0, 0], half_extents=HALF,
+                              range_m=visibility_range_m(10 * 0.37))  # turbid: 1.06 m
+    a, b = clear.look(tel, ahead), murky.look(tel, ahead)
+    assert a.margins[0] == pytest.approx(3.0 - HALF[0])  # the end wall
+    assert np.isinf(b.margins[0])  # beyond what the murky water shows
+    assert a.visible.tolist() == [True, True] and b.visible.tolist() == [False, True]

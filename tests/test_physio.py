@@ -19,10 +19,10 @@ from nilearn.glm.first_level.hemodynamic_models import spm_hrf
 from scipy import signal
 
 from sim.physio.config import PhysioConfig, WorkloadConfig
-from sim.physio.hemodynamics import block_regressors, canonical_hrf
+from sim.physio.hemodynamics import block_regressors, canonical_hrf, convolve_hrf
 from sim.physio.montage import make_info, make_montage, roi_map, roi_toml
 from sim.physio.session import TrialRecord, simulate_session
-from sim.physio.workload import demand, recruitment
+from sim.physio.workload import recruitment
 from sim.physio.writer import write_groundtruth, write_session
 
 CONDITIONS = [(m, d) for m in ("egocentric", "haptic", "exocentric") for d in (0.0, 0.2, 0.5, 1.0)]
@@ -110,18 +110,6 @@ def test_recruitment_is_an_inverted_u():
     assert np.all(np.diff(s) < 0)
 
 
-def test_demand_grows_with_delay_and_modality_order():
-    cfg = WorkloadConfig()
-    kw = dict(duration_s=100.0, n_corrections=0, n_near_misses=0, collision_rate_pct=0.0,
-              config=cfg)
-    assert demand("egocentric", 0.0, **kw) == pytest.approx(cfg.base_demand)
-    for delay in (0.2, 0.5, 1.0):
-        ego, hap, exo = (demand(m, delay, **kw) for m in ("egocentric", "haptic", "exocentric"))
-        assert ego > hap > exo > cfg.base_demand
-    busy = demand("egocentric", 0.0, **{**kw, "n_near_misses": 5})
-    assert busy == pytest.approx(cfg.base_demand + cfg.near_misses_per_min_gain * 5 / (100 / 60))
-
-
 @settings(max_examples=40, deadline=None)
 @given(st.floats(0.0, 10.0), st.floats(0.1, 5.0))
 def test_recruitment_bounded_by_demand_and_floor(d, capacity):
@@ -139,6 +127,13 @@ def test_hrf_is_spm_canonical():
     np.testing.assert_allclose(ours / ours.max(), ref / ref.max(), atol=2e-3)
     assert np.argmax(ours) / sfreq == pytest.approx(5.0, abs=0.15)  # SPM's peak near 5 s
     assert ours.sum() == pytest.approx(1.0)
+
+
+def test_convolved_series_equals_block_regressor_for_a_constant():
+    t = np.arange(2000) / 10.0
+    box = ((t >= 10.0) & (t < 110.0)).astype(float)
+    ref = block_regressors([10.0], [100.0], np.array([[0.7]]), n_times=2000, sfreq=10.0)
+    np.testing.assert_allclose(convolve_hrf(0.7 * box[None, :], 10.0), ref, atol=1e-12)
 
 
 def test_block_regressor_plateau_equals_amplitude():
@@ -162,10 +157,16 @@ def test_inverse_mbll_roundtrips_through_mne():
     t_rest = int((trials[0].onset_s - 1) * 10)
     hbo -= hbo[:, [t_rest]]  # OD is relative to the mean: reference to pre-trial rest
     gains = np.array(list(s.params["channel_gain"].values()))
-    truth = s.truth.drop_duplicates("run").set_index("run")["recruitment"]
+    rois = roi_map(make_montage())
+    roi_of = {c: r for r, chans in rois.items() for c in chans}
+    pairs = list(s.params["channel_gain"])
+    truth = s.truth.set_index(["run", "roi"])["recruitment"]
     for tr in trials[:4]:
         mid = int((tr.onset_s + 70.0) * 10)
-        expected = cfg.workload.hbo_per_unit_uM * truth[tr.run] * gains
+        per_roi = {roi: truth[tr.run, roi] for roi in rois}
+        mean = np.mean(list(per_roi.values()))
+        r = np.array([per_roi.get(roi_of.get(p), mean) for p in pairs])
+        expected = cfg.workload.hbo_per_unit_uM * r * gains
         # the block has settled to its plateau; the previous trial has decayed
         np.testing.assert_allclose(hbo[:, mid], expected, rtol=0.02, atol=2e-3)
 

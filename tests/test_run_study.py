@@ -8,7 +8,6 @@ protocol and the files in seconds; it records the spec it was given.
 from __future__ import annotations
 
 import hashlib
-import json
 import tomllib
 from collections import Counter
 from pathlib import Path
@@ -19,6 +18,7 @@ import pandas as pd
 import pytest
 
 from cli.run_study import main
+from nirsflow.io.trial_log import read_trial_log
 from sim.study import (
     StudyConfig,
     balanced_latin_square,
@@ -32,13 +32,22 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def fake_run_trial(spec, *, config, out, progress=False):
-    """Seeded stand-in for sim.trial.run_trial: writes the spec where the MCAP goes."""
+    """Seeded stand-in for sim.trial.run_trial: an MCAP log with the spec as its trial
+    metadata and no messages (the physiology then takes its demands from the counts)."""
+    from sim.trial_log_writer import TrialLogWriter
+
     rng = np.random.default_rng(
         np.random.SeedSequence([spec.study_seed, spec.participant_index, spec.run]))
     duration = round(20.0 + 8.0 * spec.delay_s + rng.uniform(0.0, 4.0), 3)
-    Path(out).write_text(json.dumps({
-        "participant": spec.participant, "run": spec.run, "modality": spec.modality,
-        "delay_s": spec.delay_s, "session_onset_s": spec.session_onset_s}))
+    trial = {"participant": spec.participant, "run": spec.run, "modality": spec.modality,
+             "delay": spec.delay_s, "session_onset_s": spec.session_onset_s}
+    route = {"centerline": [[0, 0, 0], [1, 0, 0]], "target": {"center": [1, 0, 0], "radius": 0.5}}
+    t0 = int(round(spec.session_onset_s * 1e9))
+    with TrialLogWriter(out, trial=trial, route=route) as w:
+        for k in range(int(duration) + 1):  # 1 Hz state over the trial
+            w.state(t0 + k * 1_000_000_000, position=[k / duration, 0, 0],
+                    orientation=[0, 0, 0, 1], linear_velocity=[1 / duration, 0, 0],
+                    angular_velocity=[0, 0, 0], in_collision=False, min_clearance=0.5)
     return TrialSummary(True, False, duration, duration, float(rng.uniform(0, 0.2)), 0.2,
                         int(rng.integers(0, 3)), int(rng.integers(0, 5)),
                         int(rng.integers(5, 30)), 0.4)
@@ -103,10 +112,10 @@ def test_layout_and_contents(reference):
         for run, row in events.iterrows():
             clock += cfg.protocol.baseline_s
             beh = out / pid / "beh" / f"{pid}_task-teleop_run-{run + 1:02d}_beh.mcap"
-            spec = json.loads(beh.read_text())
+            spec = read_trial_log(beh).trial
             assert spec["session_onset_s"] == pytest.approx(clock)
             assert row["onset"] == pytest.approx(clock, abs=1e-3)
-            assert (spec["modality"], spec["delay_s"]) == order[run]
+            assert (spec["modality"], spec["delay"]) == order[run]
             clock += row["duration"] + cfg.protocol.rest_s
         assert raw.times[-1] == pytest.approx(clock - cfg.protocol.rest_s
                                               + cfg.protocol.end_rest_s, abs=0.2)
@@ -189,3 +198,21 @@ def test_shipped_studies_validate():
     assert quick.study.modalities == paper.study.modalities
     assert quick.study.delays_s == paper.study.delays_s == (0.0, 0.2, 0.5, 1.0)
     assert quick.physio == paper.physio and quick.protocol == paper.protocol
+
+
+def test_each_trial_is_told_the_previous_delay(tmp_path):
+    """TrialSpec.previous_delay_s is the delay of the run before in the participant's
+    Latin-square order (None for run 1): the carry-over input of sim.operator.traits."""
+    specs = []
+
+    def recording_runner(spec, **kwargs):
+        specs.append(spec)
+        return fake_run_trial(spec, **kwargs)
+
+    config = small_config(participants=2)
+    run_study(config, tmp_path, participants=[2], trial_runner=recording_runner)
+    delays = [d for _, d in participant_order(config.study, 2)]
+    assert [s.run for s in specs] == list(range(1, len(delays) + 1))
+    assert [s.delay_s for s in specs] == delays
+    assert [s.previous_delay_s for s in specs] == [None, *delays[:-1]]
+    assert len(set(delays)) > 1  # the chain is not trivially constant

@@ -151,3 +151,48 @@ def test_covisibility_and_median_depth():
     assert covisibility(gm, cam, away) == 0.0
     out = render(gm, cam)
     assert 2.0 <= median_depth(out.depth, out.alpha) <= 2.2
+
+
+def test_first_map_survives_the_default_schedule():
+    """A first keyframe from a MuJoCo camera frame keeps ≥ 80 % of its Gaussians.
+
+    The default schedule (MonoGS: the first frame's 0.005 opacity prune, no
+    screen-radius prune, the 0.7 prune only on later windows); the first-frame
+    iteration count is cut from 1050 to 200 to keep the test fast
+    (benchmarks/bench_slam.py runs the full default).
+    """
+    from sim.camera import CameraConfig, RovCamera
+    from sim.splat import SplatConfig, start_slam
+    from sim.splat.survey import frame_tensors
+    from sim.world import build_facility, preset
+
+    fac = build_facility(preset("small"), 0)
+    with RovCamera(fac, CameraConfig(width=48, height=36)) as cam:
+        frame = cam.render(fac.route.point_at(2.0)[0], [0.0, 0.0, 0.0, 1.0], 0)
+    image, depth = frame_tensors(frame)
+    cfg = SplatConfig()
+    cfg = cfg.model_copy(update={"mapping": cfg.mapping.model_copy(update={"first_frame_iterations": 200})})
+    state = start_slam(image, depth, frame.splat_camera(), rng=np.random.default_rng(0),
+                       scene_extent=1.0, config=cfg)
+    inserted = math.ceil(int((depth > 0).sum()) / cfg.mapping.downsample)
+    survivors = int((state.inserted_by == 0).sum())
+    assert survivors >= 0.8 * inserted
+    assert survivors <= 3 * inserted  # densification did not run away
+    # the survivors sit on the facility's surfaces (closed-form distance, not our renderer)
+    assert np.median(np.abs(fac.distance(state.gmap.means.numpy()))) < 0.1
+
+
+def test_opacity_prune_spares_just_inserted_gaussians():
+    cam = _camera()
+    n = 40
+    g = torch.Generator().manual_seed(2)
+    pts = torch.cat([(torch.rand(n, 2, generator=g) - 0.5) * 1.5, torch.full((n, 1), 2.0)], 1)
+    gm = GaussianMap.from_points(pts, torch.rand(n, 3, generator=g), scales=0.05, opacity=0.3)
+    kf = Keyframe(torch.zeros(H, W, 3), cam, None)
+    from sim.splat.mapping import optimise_window
+
+    cfg = MappingConfig(prune_warmup=1, prune_every=1, iterations=3, lr_opacity=0.0)
+    protected = np.arange(n) < 10
+    out = optimise_window(gm, [kf], scene_extent=2.0, protected=protected, config=cfg)
+    # α = 0.3 < 0.7: all unprotected go, the 10 protected stay
+    np.testing.assert_array_equal(np.sort(out.origin), np.arange(10))

@@ -1,4 +1,7 @@
-"""Tests of sim.splat.render: the tile renderer against the reference and known images."""
+"""Tests of sim.splat.render: both backends against the per-Gaussian reference and known images.
+
+Tests without a ``backend`` parameter run the default backend ("cpu", the fused kernels).
+"""
 
 from __future__ import annotations
 
@@ -54,12 +57,13 @@ def _loss(rgb, depth, alpha):
     return (wr * rgb).sum() + 0.1 * (wd * depth).sum() + (wd * alpha).sum()
 
 
+@pytest.mark.parametrize("backend", ["torch", "cpu"])
 @pytest.mark.parametrize(("seed", "mode"), [(0, "classic"), (1, "classic"), (2, "antialiased")])
-def test_forward_and_backward_match_the_reference(seed, mode):
+def test_forward_and_backward_match_the_reference(seed, mode, backend):
     gm, pose = _random_scene(seed), _pose(seed)
     cam = _camera(pose)
     bg = torch.tensor([0.1, 0.2, 0.3], dtype=torch.float64)
-    out = render(gm, cam, background=bg, mode=mode)
+    out = render(gm, cam, background=bg, mode=mode, backend=backend)
     ref = render_reference(gm, cam, background=bg, mode=mode)
     assert out.alpha.max() > 0.5  # the scene is not empty
     for fast, slow in zip((out.rgb, out.depth, out.alpha), ref):
@@ -182,9 +186,9 @@ def test_long_tile_lists_are_split_into_chunks(monkeypatch):
     import sim.splat._raster as raster
 
     gm = _random_scene(5, n=60).detached()
-    whole = render(gm, _camera())
+    whole = render(gm, _camera(), backend="torch")
     monkeypatch.setattr(raster, "_CHUNK_ELEMENTS", 256 * 7)
-    split = render(gm, _camera())
+    split = render(gm, _camera(), backend="torch")
     np.testing.assert_allclose(split.rgb.numpy(), whole.rgb.numpy(), atol=1e-12)
     np.testing.assert_allclose(split.alpha.numpy(), whole.alpha.numpy(), atol=1e-12)
 
@@ -199,7 +203,8 @@ def test_sh_dc_round_trip_and_entry_checks():
         render(_single([0, 0, 2.0], 0.1, 0.5, [1, 1, 1]), _camera(), background=torch.ones(4))
 
 
-def test_blending_stops_before_transmittance_falls_below_1e_4():
+@pytest.mark.parametrize("backend", ["torch", "cpu"])
+def test_blending_stops_before_transmittance_falls_below_1e_4(backend):
     # five α = 0.95 Gaussians on the axis: T = 0.05, 2.5e-3, 1.25e-4, then 6.25e-6 < 1e-4,
     # so the 4th and 5th are never blended (graphdeco's early stop)
     f64 = torch.float64
@@ -210,7 +215,7 @@ def test_blending_stops_before_transmittance_falls_below_1e_4():
         scales=0.05,
         opacity=0.95,
     )
-    out = render(gm, _camera())
+    out = render(gm, _camera(), backend=backend)
     centre = out.rgb[17, 19].numpy()
     np.testing.assert_allclose(centre, [0.95, 0.0475, 0.002375], rtol=1e-12)
     np.testing.assert_allclose(float(out.alpha[17, 19]), 1 - 1.25e-4, rtol=1e-12)

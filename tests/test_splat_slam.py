@@ -52,6 +52,7 @@ def test_moving_camera_is_tracked_and_new_view_is_mapped():
         mapping=MappingConfig(
             downsample=3,
             iterations=15,
+            first_frame_iterations=15,
             prune_opacity=0.2,
             lr_sh_dc=0.05,
             lr_means=1e-3,

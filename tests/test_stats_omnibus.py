@@ -96,3 +96,40 @@ def test_shapiro_matches_scipy_and_handles_small_cells():
     assert (w, p, n) == (ref.statistic, ref.pvalue, 8)
     assert all(math.isnan(v) for v in shapiro([1.0, 2.0])[:2])
     assert math.isnan(shapiro([1.0, 1.0, 1.0, 1.0])[1])
+
+
+def test_kendall_w_batch_matches_friedman_with_ties():
+    from nirsflow.stats._omnibus import kendall_w_batch
+    rng = np.random.default_rng(5)
+    x = np.round(rng.normal(0.0, 1.0, (200, 12, 3)))
+    ref = []
+    for a in x:
+        if np.all(np.ptp(a, axis=1) == 0):
+            ref.append(np.nan)
+        else:
+            q = sps.friedmanchisquare(*a.T).statistic
+            ref.append(q / (12 * 2))
+    np.testing.assert_allclose(kendall_w_batch(x), ref, rtol=1e-12)
+
+
+def test_bootstrap_w_ci_seeded_and_covers():
+    from nirsflow.stats._omnibus import bootstrap_w_ci
+    rng = np.random.default_rng(2)
+    x = rng.normal(0.0, 1.0, (30, 3)) + np.array([0.0, 0.4, 0.8])
+    lo, hi = bootstrap_w_ci(x, rng=np.random.default_rng(1))
+    assert (lo, hi) == bootstrap_w_ci(x, rng=np.random.default_rng(1))
+    assert lo < friedman(x).W < hi
+
+
+def test_shapiro_on_paired_differences_not_cells():
+    from nirsflow.stats._omnibus import shapiro_differences
+    rng = np.random.default_rng(4)
+    # cells are skewed (log-normal person level) but the differences are normal
+    person = rng.lognormal(0.0, 1.0, 40)
+    x = person[:, None] + rng.normal(0.0, 0.1, (40, 3))
+    assert sps.shapiro(x[:, 0]).pvalue < 0.01
+    out = shapiro_differences(x)
+    assert [(i, j) for i, j, *_ in out] == [(0, 1), (0, 2), (1, 2)]
+    for i, j, w, p, n in out:
+        ref = sps.shapiro(x[:, i] - x[:, j])
+        assert (w, p, n) == (ref.statistic, ref.pvalue, 40)

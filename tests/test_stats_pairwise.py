@@ -9,9 +9,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
+from scipy import stats as sps
 from statsmodels.stats.multitest import multipletests
 
 from nirsflow.stats import bh_adjust, effect_size_label, paired_t, wilcoxon_r
+from nirsflow.stats._pairwise import (
+    EXACT_MAX_N,
+    bootstrap_r_ci,
+    hodges_lehmann,
+    wilcoxon_p_method,
+    wilcoxon_r_batch,
+)
 
 # scipy's wilcoxon documentation/accuracy example (scipy.stats.wilcoxon tests).
 X = [120, 114, 181, 188, 180, 146, 121, 191, 132, 113, 127, 112]
@@ -28,8 +36,14 @@ def test_wilcoxon_scipy_accuracy_example():
     z = (34 - 12 * 13 / 4) / math.sqrt(12 * 13 * 25 / 24)
     assert_allclose(res.effect_size, abs(z) / math.sqrt(12), rtol=1e-12)
     assert_allclose(res.effect_size, 0.1132277034144596, rtol=1e-9)
-    # median of X − Y
-    assert res.estimate == float(np.median(np.subtract(X, Y)))
+    # Hodges–Lehmann: median of the 78 Walsh averages, by a plain double loop
+    d = np.subtract(X, Y)
+    walsh = [(d[i] + d[j]) / 2 for i in range(12) for j in range(i, 12)]
+    assert res.estimate == float(np.median(walsh)) == -6.25
+    # direction from the signed ranks: W+ from scipy's one-sided statistic, W− = n(n+1)/2 − W+
+    w_plus = sps.wilcoxon(X, Y, alternative="greater").statistic
+    assert res.rank_diff == w_plus - (78 - w_plus) == -10.0
+    assert res.p_method == "asymptotic"
 
 
 def test_wilcoxon_continuity_and_exact_p():
@@ -139,3 +153,62 @@ def test_wilcoxon_r_symmetric_and_scale_free(pairs, scale, shift):
 def test_effect_size_label(value, label):
     # The paper's Table II: 0.540 (Large), 0.451 (Medium).
     assert effect_size_label(value, (0.1, 0.3, 0.5)) == label
+
+
+def test_zero_inflated_direction_from_signed_ranks_not_median():
+    # collision-rate-like outcome: most pairs 0 − 0, a few where b collided more
+    a = np.zeros(20)
+    b = np.zeros(20)
+    b[[1, 4, 7, 11, 15, 18]] = [2.0, 1.0, 3.0, 0.5, 4.0, 1.5]
+    a[3] = 0.2
+    res = wilcoxon_r(a, b)
+    assert np.median(a - b) == 0.0  # the median difference says "no direction"
+    w_plus = sps.wilcoxon(a, b, alternative="greater").statistic  # scipy's W+
+    n_nz = 7
+    assert res.rank_diff == w_plus - (n_nz * (n_nz + 1) / 2 - w_plus) < 0
+    assert res.direction == -1
+    assert res.p < 0.05
+    # Hodges–Lehmann from its definition (Walsh averages, zeros included)
+    d = a - b
+    walsh = [(d[i] + d[j]) / 2 for i in range(20) for j in range(i, 20)]
+    assert res.estimate == float(np.median(walsh))
+    assert hodges_lehmann(d) == res.estimate
+
+
+def test_exact_p_rule():
+    d_clean = np.arange(1.0, 13.0) * np.array([1, -1] * 6) + 0.1
+    assert wilcoxon_p_method(d_clean, "auto") == "exact"
+    assert wilcoxon_p_method(np.append(d_clean, 0.0), "auto") == "asymptotic"  # a zero
+    assert wilcoxon_p_method(np.append(d_clean, d_clean[0]), "auto") == "asymptotic"  # a tie
+    big = np.arange(1.0, EXACT_MAX_N + 2)
+    assert wilcoxon_p_method(big, "auto") == "asymptotic"
+    assert wilcoxon_p_method(big[:EXACT_MAX_N], "auto") == "exact"
+    # auto on the clean example gives scipy's exact p
+    res = wilcoxon_r(X, Y, p_method="auto")
+    assert res.p_method == "exact"
+    assert_allclose(res.p, 0.7333984375, rtol=1e-10)
+
+
+def test_batch_r_matches_scipy_with_ties_and_zeros():
+    rng = np.random.default_rng(3)
+    d = np.round(rng.normal(0.4, 1.0, (300, 15)))  # many ties and zeros
+    ref = np.array([
+        abs(sps.wilcoxon(row, method="asymptotic").zstatistic) / math.sqrt(15)
+        if np.any(row != 0) else np.nan for row in d
+    ])
+    assert_allclose(wilcoxon_r_batch(d), ref, rtol=1e-12)
+
+
+def test_bootstrap_r_ci_seeded_and_covers():
+    rng = np.random.default_rng(0)
+    d = rng.normal(0.5, 1.0, 30)
+    lo, hi = bootstrap_r_ci(d, rng=np.random.default_rng(7))
+    assert (lo, hi) == bootstrap_r_ci(d, rng=np.random.default_rng(7))
+    r = wilcoxon_r(d, np.zeros(30)).effect_size
+    assert lo < r < hi
+    # a percentile interval from resampled statistics, checked by a scipy loop
+    idx = np.random.default_rng(7).integers(0, 30, size=(2000, 30))
+    ref = [abs(sps.wilcoxon(d[i], method="asymptotic").zstatistic) / math.sqrt(30) for i in idx]
+    assert_allclose((lo, hi), np.quantile(ref, [0.025, 0.975]), rtol=1e-12)
+    lo_t, hi_t = bootstrap_r_ci(d, rng=np.random.default_rng(7), parametric=True)
+    assert lo_t < paired_t(d, np.zeros(30)).effect_size < hi_t

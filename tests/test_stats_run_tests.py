@@ -196,3 +196,14 @@ def test_degenerate_outcomes_give_nan_rows_not_errors(tests_kind):
     # 2 outcomes × (3 effects + one one-way ANOVA per delay on the parametric path)
     assert len(anova) == 2 * (3 + (4 if tests_kind == "parametric" else 0))
     assert anova["statistic"].isna().all()
+
+
+def test_paper_design_given_or_not_gives_the_same_table():
+    """The default design is the paper's: naming it changes no byte of tests.csv."""
+    from nirsflow.config.design import PAPER_DESIGN
+    from nirsflow.stats import tests_columns
+
+    m = make_measures()
+    a, b = run_tests(m), run_tests(m, design=PAPER_DESIGN)
+    pd.testing.assert_frame_equal(a, b)
+    assert tuple(a.columns) == tests_columns(PAPER_DESIGN) == TESTS_COLUMNS

@@ -101,3 +101,26 @@ def test_parse_condition(tt, expected):
 def test_parse_condition_rejects(tt):
     with pytest.raises(ValueError, match="unknown condition"):
         parse_condition(tt)
+
+
+def test_trial_type_grammar_follows_the_design():
+    from nirsflow.config import DesignConfig
+
+    two = DesignConfig.model_validate({"factors": [
+        {"name": "display", "levels": ["monitor", "headset"]},
+        {"name": "load", "levels": [1, 2, 3], "unit": "items"}]})
+    assert parse_condition("headset/2", two) == ("headset", 2.0)
+    assert parse_condition("monitor/3.00", two) == ("monitor", 3.0)  # numbers match by value
+    assert two.trial_type(("headset", 2.0)) == "headset/2" and two.grammar == "DISPLAY/LOAD"
+    one = DesignConfig.model_validate({"factors": [{"name": "cue", "levels": ["none", "tone"]}]})
+    assert parse_condition("tone", one) == ("tone",)
+    for bad, why in (("headset/4", "load '4' is not a level"), ("headset", "expected DISPLAY/LOAD"),
+                     ("goggles/1", "display 'goggles' is not a level"),
+                     ("headset/2/1", "expected DISPLAY/LOAD")):
+        with pytest.raises(ValueError, match=why):
+            parse_condition(bad, two)
+    with pytest.raises(ValueError, match="expected CUE"):
+        parse_condition("tone/1", one)
+    # the paper's delays are the default design's levels: 0.3 s is not one of them
+    with pytest.raises(ValueError, match="delay '0.3' is not a level"):
+        parse_condition("haptic/0.3")

@@ -43,6 +43,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from nirsflow.subjective import TLX_MEASURES
+
 # one xdist group: with `pytest -n 2 --dist loadgroup` the study runs on one worker only
 pytestmark = [pytest.mark.study, pytest.mark.timeout(1500), pytest.mark.xdist_group("study")]
 
@@ -267,6 +269,7 @@ def test_every_cell_of_every_measure_is_present(quick, measures):
            for (m, r), g in measures.groupby(["measure", "roi"])}
     want = ({(m, ""): cells for m in ("collision_rate_pct", "rmse_m")}
             | {(m, ""): reached for m in ("completion_time_s", "average_speed_m_s")}
+            | {(m, ""): cells for m in TLX_MEASURES}  # one NASA-TLX rating per trial
             | {(m, r): cells for m in FNIRS for r in rois})
     assert set(got) == set(want)
     for k, v in want.items():
@@ -310,7 +313,8 @@ def test_layout_of_tests_per_measure_roi_and_delay(measures, tests_table):
         for d, gd in g.dropna(subset=["delay"]).groupby("delay"):
             where = (m, r, d)
             assert (gd.test == "friedman").sum() == 1, where  # the paper's nonparametric path
-            assert sorted(gd.loc[gd.test == "shapiro", "a"]) == sorted(MODALITIES), where
+            sw = gd[gd.test == "shapiro"]  # normality of the paired differences a − b
+            assert list(zip(sw.a, sw.b, strict=True)) == PAIRS, where
             pairs = list(zip(gd.loc[gd.test == "wilcoxon", "a"],
                              gd.loc[gd.test == "wilcoxon", "b"], strict=True))
             assert pairs == PAIRS, where

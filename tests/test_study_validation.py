@@ -10,6 +10,15 @@ nearest short channel. (``nirsflow.glm.fit_glm`` does the same but takes
 the ROI's kept channels) must correlate with the true ROI HbO amplitude across
 participant × condition at r ≥ 0.8.
 
+The sessions have no trial logs, so their demands come from the counts alone
+(``sim.physio.demands.demands_from_counts``), which spread little across
+conditions. To test recovery over a known, wide range of truth the fixture
+adds the validation-only condition effects of ``WorkloadConfig``
+(``spatial_load_per_s`` · D + ``latency_load_per_s2`` · D²; 0 in the study
+model) and raises the capacity so that the demand spans ~1-5 units: the
+hardest conditions exceed it (effort withdrawn, recruitment at the floor), the
+others are engaged. The thresholds test the analysis, not the workload model.
+
 ``test_nirsflow_pipeline_recovers_true_recruitment`` runs the project's own
 analysis (paper preset) on the same sessions and holds it to the same bound.
 """
@@ -22,12 +31,17 @@ import pandas as pd
 import pytest
 from nilearn.glm.first_level.hemodynamic_models import spm_hrf
 
+from sim.physio.config import PhysioConfig, WorkloadConfig
 from sim.physio.montage import make_montage, roi_map
 from sim.physio.session import TrialRecord, simulate_session
 
 CONDITIONS = [(m, d) for m in ("egocentric", "haptic", "exocentric") for d in (0.0, 0.2, 0.5, 1.0)]
 N_PARTICIPANTS = 3
 HIGH_PASS_HZ = 0.005
+# validation-only injected effects (module docstring): a known spread of demand
+VALIDATION_PHYSIO = PhysioConfig(workload=WorkloadConfig(
+    spatial_load_per_s={"egocentric": 2.0, "haptic": 1.5, "exocentric": 0.5},
+    latency_load_per_s2=1.0, capacity_mean=3.0))
 
 
 def session_trials(index: int, duration=90.0, baseline=30.0, rest=120.0):
@@ -87,7 +101,8 @@ def sessions():
     for index in range(1, N_PARTICIPANTS + 1):
         trials, duration = session_trials(index)
         out.append((index, simulate_session(trials, duration_s=duration,
-                                            participant_index=index, study_seed=11)))
+                                            participant_index=index, study_seed=11,
+                                            config=VALIDATION_PHYSIO)))
     return out
 
 

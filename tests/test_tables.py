@@ -131,3 +131,16 @@ def test_only_present_measures_are_tabled(tmp_path):
     out = write_tables(m, run_tests(m), tmp_path)
     assert set(out) == {"measures.csv", "tests.csv", "table2_hbo.csv", "table2_hbo.md",
                         "table2_hbo.tex"}
+
+
+def test_contrast_direction_comes_from_the_signed_ranks():
+    """W+ − W− < 0 (b tends to exceed a) gives "a < b" even where the Hodges–Lehmann
+    estimate is positive (small skewed samples); without rank_diff, the estimate decides."""
+    from nirsflow.report._render import fmt_contrast
+
+    row = pd.Series({"a": "egocentric", "b": "haptic", "estimate": 0.3, "rank_diff": -4.0,
+                     "p_adj": 0.01})
+    assert fmt_contrast(row).startswith("Egocentric < Haptic")
+    assert fmt_contrast(row.drop("rank_diff")).startswith("Haptic < Egocentric")
+    assert fmt_contrast(pd.concat([row.drop("rank_diff"), pd.Series({"rank_diff": 0.0})])
+                        ).startswith("Egocentric ≠ Haptic")

@@ -108,7 +108,8 @@ def test_same_seed_same_bytes(tmp_path):
     run_trial(_spec("exocentric", 0.2, run=2), config=cfg, out=c)
     assert c.read_bytes() != a.read_bytes()
     la, lc = read_trial_log(a), read_trial_log(c)
-    assert la.trial["traits"] == lc.trial["traits"]  # same participant, same traits
+    assert la.trial["person_traits"] == lc.trial["person_traits"]  # same participant, same person
+    assert la.trial["traits"] != lc.trial["traits"]  # ... at another point of the session (practice)
     assert len(la.viewpoint.t) == pytest.approx(8 * 10, abs=3)  # 10 Hz viewpoint
 
 
@@ -187,3 +188,55 @@ def test_haptic_operator_keeps_more_clearance(sanity_runs):
     ego = np.mean([_near_wall_clearance(root / f"egocentric0.0{s}.mcap") for s in SEEDS])
     hap = np.mean([_near_wall_clearance(root / f"haptic0.0{s}.mcap") for s in SEEDS])
     assert hap > ego
+
+
+def test_trial_loop_flies_another_operator_with_pacer_marks_and_tap(tmp_path):
+    """The public hook (sim.trial.TrialLoop): the operator a person's input replaces, a pacer that
+    aborts at 1 s, protocol marks, and a tap that sees every tag the log gets, at the log's times."""
+    from sim.trial import TrialLoop
+
+    class Still:  # gives a fixed command; records what it is given
+        def __init__(self):
+            self.ticks = []
+
+        def update(self, t_ns, telemetry, intensity=None):
+            self.ticks.append(t_ns)
+            return np.array([0.25, 0.0, 0.0, 0.0])
+
+        def see_frame(self, frame):
+            return None
+
+    class Tap:
+        def __init__(self):
+            self.syncs, self.haptics_n = [], 0
+
+        def sync(self, log_ns, event, detail):
+            self.syncs.append((log_ns, event))
+
+        def image(self, log_ns, camera, jpeg):
+            return None
+
+        def haptics(self, log_ns, felt, t_query):
+            self.haptics_n += 1
+
+    out = tmp_path / "hooked.mcap"
+    loop = TrialLoop(_spec("haptic", 0.3, onset=4.0), config=SMALL)
+    assert loop.synthetic_operator is not None
+    pilot, tap = Still(), Tap()
+    loop.fly_with(pilot, meta={"kind": "human", "input": "Still"})
+    run = loop.run(out, pacer=lambda t_ns: t_ns < 1_000_000_000, tap=tap,
+                   marks=lambda t_ns: [("note", "half way")] if t_ns == 500_000_000 else [])
+    assert run.aborted and run.duration_s == pytest.approx(1.0)
+    log = read_trial_log(out)
+    assert log.trial["operator"] == {"kind": "human", "input": "Still"}
+    # the operator ticked at 30 Hz over [0, 1) s; its command is what the log says it issued
+    assert pilot.ticks == [i * 10**9 // 30 for i in range(30)]
+    assert np.allclose(log.command.issued, [0.25, 0.0, 0.0, 0.0])
+    events = list(log.sync["event"])
+    assert events[0] == "trial_start" and events[-1] == "trial_aborted"
+    assert not {"target_reached", "timeout"} & set(events)
+    assert log.sync.query("event == 'note'")["t"].tolist() == pytest.approx([4.5])
+    assert log.sync["t"].iloc[-1] == pytest.approx(5.0)
+    assert [e for _, e in tap.syncs] == events
+    assert np.allclose(np.array([t for t, _ in tap.syncs]) / 1e9, log.sync["t"])
+    assert tap.haptics_n == len(log.haptics.t)

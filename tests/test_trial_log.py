@@ -13,7 +13,8 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from nirsflow.errors import UserError
 from nirsflow.io.schemas import SCHEMAS, TOPICS
-from nirsflow.io.trial_log import TrialLogWriter, read_trial_log
+from nirsflow.io.trial_log import read_trial_log
+from sim.trial_log_writer import TrialLogWriter
 
 ROUTE = {"centerline": [[0.0, 0.0, -1.0], [4.0, 0.0, -1.0], [4.0, 3.0, -1.0]],
          "target": {"center": [4.0, 3.0, -1.0], "radius": 0.5}}
@@ -172,7 +173,7 @@ def test_writer_rejects_bad_input(tmp_path):
 
 def _library_path(monkeypatch):
     """Make every TrialLogWriter use mcap's own Writer.add_message."""
-    from nirsflow.io import trial_log
+    from sim import trial_log_writer as trial_log
 
     init = trial_log._MessageAppender.__init__
 
@@ -199,7 +200,7 @@ def test_fast_message_path_across_chunks_and_unordered_times():
 
     from mcap.writer import CompressionType, Writer
 
-    from nirsflow.io.trial_log import _MessageAppender
+    from sim.trial_log_writer import _MessageAppender
 
     rng = np.random.default_rng(3)
     msgs = [(int(rng.integers(1, 4)), int(rng.integers(0, 10**12)), rng.bytes(int(rng.integers(0, 300))))

@@ -11,6 +11,7 @@ import os
 
 from ._base import StrictModel, config_hash, load_toml, read_toml, validate_config
 from .behaviour import BehaviourConfig
+from .design import DesignConfig, Factor
 from .glm import GLMConfig, ROIConfig
 from .preprocess import FilterConfig, MbllConfig, MotionConfig, PreprocessConfig, QualityConfig
 from .stats import StatsConfig
@@ -19,6 +20,7 @@ from .stats import StatsConfig
 class AnalysisConfig(StrictModel):
     """The whole analysis configuration."""
 
+    design: DesignConfig = DesignConfig()
     preprocess: PreprocessConfig = PreprocessConfig()
     behaviour: BehaviourConfig = BehaviourConfig()
     glm: GLMConfig = GLMConfig()
@@ -46,6 +48,8 @@ def load_analysis_config(path: str | os.PathLike, *, section: str) -> AnalysisCo
 __all__ = [
     "AnalysisConfig",
     "BehaviourConfig",
+    "DesignConfig",
+    "Factor",
     "FilterConfig",
     "GLMConfig",
     "MbllConfig",

@@ -67,7 +67,8 @@ class GLMConfig(StrictModel):
     ar_order : int or None, default=None
         AR order for ``method="ar"``; ``None`` chooses it by BIC up to Pmax, as AR-IRLS does.
     pmax_s : float, default=4.0
-        Pmax = round(pmax_s · fs) samples (the toolbox's default 4·fs).
+        Pmax = round(pmax_s · fs) samples (the toolbox's default 4·fs); at most
+        60 s (a larger bound makes the BIC search over AR orders run for hours).
     tukey_c : float, default=4.685
         Tukey bisquare tuning constant (95 % efficiency at the normal).
     tol : float, default=0.01
@@ -79,6 +80,30 @@ class GLMConfig(StrictModel):
         the toolbox's ``robust_ar_fit``), so that motion spikes do not bias it.
     bandpass_before_glm : bool, default from preset (True)
         Whether preprocessing band-passes the signal before the GLM.
+    inference : {"robust", "model"}, default="robust"
+        How SE, t, p and dof are computed. ``"robust"``: the sandwich of the
+        estimator under a noise correlation pooled over the channels of a fit,
+        with Worsley & Friston's effective dof (``nirsflow.glm._hac``; valid
+        whatever the solver and whether or not the data were band-passed, see
+        the null calibration in docs/glm.md). ``"model"``: from the solver's own
+        noise model (σ̂²(XᵀX)⁻¹ with n − k for OLS and AR, the robust scale with
+        Satterthwaite dof for AR-IRLS, as the NIRS toolbox) — anticonservative on
+        band-passed data and, with motion artefacts, for AR-IRLS too.
+    ar_loading : float or None, default=None
+        White-noise loading δ of the AR fits (the AR model is fitted to the
+        unit-variance residual plus white noise of variance δ). ``None``: 0 on
+        unfiltered recordings, 1 on band-passed ones, whose stop bands an
+        AR fit would otherwise invert.
+    hac_lag_s : float, default=60.0
+        Largest lag of the pooled noise correlation (``inference="robust"``), seconds.
+    trim_filter_edges : bool, default=True
+        On a high-passed recording, leave out of the fit the samples the FIR's
+        padding reaches at each end (3.3 / (2 Δf) s, 82.5 s for 0.04 Hz;
+        ``nirsflow.glm._fit.filter_edge_samples``), where the noise is not
+        stationary — when the two ends together are at most 10 % of the
+        recording (``nirsflow.glm._fit.MAX_TRIMMED_SHARE``); in a shorter
+        recording they are kept, since the data lost (the first and last
+        trials' responses) would cost more.
     filter_design : bool, default=True
         Pass the condition regressors through the band-pass that the data went
         through (read from the recording's ``info["highpass"]`` and
@@ -90,7 +115,7 @@ class GLMConfig(StrictModel):
 
     preset: Literal["paper", "barker2013"] = "paper"
     hrf: Literal["spm", "glover"] = "spm"
-    oversampling: int = Field(50, ge=1)
+    oversampling: int = Field(50, ge=1, le=1000)
     stim_duration: float | None = Field(None, ge=0.0)
     drift: Literal["polynomial", "dct", "none"] = "polynomial"
     drift_order: int = Field(1, ge=0)
@@ -100,12 +125,16 @@ class GLMConfig(StrictModel):
     short_distance_m: float = Field(0.015, gt=0.0)
     method: Literal["ols", "ar", "ar-irls"] = "ar-irls"
     ar_order: int | None = Field(None, ge=1)
-    pmax_s: float = Field(4.0, gt=0.0)
+    pmax_s: float = Field(4.0, gt=0.0, le=60.0)
     tukey_c: float = Field(4.685, gt=0.0)
     tol: float = Field(0.01, gt=0.0)
-    max_iter: int = Field(10, ge=1)
+    max_iter: int = Field(10, ge=1, le=1000)
     robust_ar: bool = True
     bandpass_before_glm: bool = True
+    inference: Literal["robust", "model"] = "robust"
+    ar_loading: float | None = Field(None, ge=0.0)
+    hac_lag_s: float = Field(60.0, gt=0.0, le=600.0)
+    trim_filter_edges: bool = True
     filter_design: bool = True
 
     @model_validator(mode="before")

@@ -42,6 +42,11 @@ class StatsConfig(StrictModel):
         the normal approximation; the default keeps p and r consistent.
     continuity_correction : bool, default=False
         Continuity correction of the Wilcoxon normal approximation.
+    mixed_model : bool, default=False
+        Also fit the mixed-effects group model of the ROI betas (condition
+        fixed, participant random; ``nirsflow.stats.mixed_group_model``, as
+        MNE-NIRS's group tutorial), an alternative to the per-delay tests,
+        written to ``tables/mixed_model.csv`` and ``tables/table_mixed_model.*``.
     """
 
     alpha: float = Field(0.05, gt=0.0, lt=1.0)
@@ -52,6 +57,7 @@ class StatsConfig(StrictModel):
     normality_alpha: float = Field(0.05, gt=0.0, lt=1.0)
     wilcoxon_p: Literal["asymptotic", "exact", "auto"] = "asymptotic"
     continuity_correction: bool = False
+    mixed_model: bool = False
 
     @model_validator(mode="after")
     def _thresholds_increase(self) -> StatsConfig:

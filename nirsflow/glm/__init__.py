@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from ._ar import fit_ar, fit_ar_coefficients
 from ._arirls import fit_ar_irls, satterthwaite_dof
+from ._config_io import load_glm_config
 from ._design import drift_regressors, events_table, make_design_matrix
 from ._fit import fit_glm, solve
 from ._hrf import condition_regressors
@@ -29,6 +30,7 @@ __all__ = [
     "fit_ar_irls",
     "fit_glm",
     "fit_ols",
+    "load_glm_config",
     "make_design_matrix",
     "plot_design_matrix",
     "preprocess_config_for",

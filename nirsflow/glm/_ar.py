@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_triangular
 
+from ._hac import hac_covariance
 from ._ols import SolverResult, fit_ols
 
 _BLOCK = 2048  # time samples per block when whitening a shared design
@@ -78,7 +79,7 @@ def _cholesky(g: np.ndarray) -> np.ndarray:
 
 
 def fit_ar_coefficients(
-    resid: np.ndarray, *, pmax: int, order: int | None = None
+    resid: np.ndarray, *, pmax: int, order: int | None = None, loading: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """AR coefficients of each channel's residual, order by BIC (or fixed).
 
@@ -90,6 +91,11 @@ def fit_ar_coefficients(
         Largest order considered (P).
     order : int, optional
         Fixed order instead of the BIC choice (then P = order).
+    loading : float, default=0
+        White-noise loading δ: the AR model is fitted to the residual (scaled to
+        unit variance) plus white noise of variance δ, by adding δ·N to the
+        diagonal of the lag Gram matrix (deterministic). For a band-passed
+        residual it keeps the whitening filter from inverting the stop bands.
 
     Returns
     -------
@@ -104,7 +110,10 @@ def fit_ar_coefficients(
     m, n = e.shape
     P = int(order) if order is not None else int(pmax)
     P = max(1, min(P, n // 4))
-    L = _cholesky(_lag_gram(e, P))
+    gram = _lag_gram(e, P)
+    if loading > 0:
+        gram[:, 1:, 1:] += loading * 2.0 * (n - P) * np.eye(P + 1)
+    L = _cholesky(gram)
     last = L[:, -1, :]  # (m, P+2)
     tail = np.cumsum((last**2)[:, ::-1], axis=1)[:, ::-1]  # tail[:, q] = sum_{i>=q}
     N = 2.0 * (n - P)
@@ -198,7 +207,13 @@ def predict(XT: np.ndarray, beta: np.ndarray) -> np.ndarray:
 
 
 def fit_ar(
-    X: np.ndarray, Y: np.ndarray, *, pmax: int, order: int | None = None
+    X: np.ndarray,
+    Y: np.ndarray,
+    *,
+    pmax: int,
+    order: int | None = None,
+    ar_loading: float = 0.0,
+    hac_lags: int | None = None,
 ) -> SolverResult:
     """AR(p) pre-whitened least squares (one pass, as nilearn / MNE-NIRS).
 
@@ -214,14 +229,22 @@ def fit_ar(
         Largest AR order for the BIC choice.
     order : int, optional
         Fixed AR order.
+    ar_loading : float, default=0
+        White-noise loading of the AR fit (:func:`fit_ar_coefficients`).
+    hac_lags : int, optional
+        Pooled-correlation sandwich covariance and effective dof instead
+        (:func:`._hac.hac_covariance`; largest lag, samples).
     """
     n, k = X.shape
     m = Y.shape[1]
     ols = fit_ols(X, Y)
-    coefs, orders = fit_ar_coefficients(Y - X @ ols.beta.T, pmax=pmax, order=order)
+    coefs, orders = fit_ar_coefficients(
+        Y - X @ ols.beta.T, pmax=pmax, order=order, loading=ar_loading
+    )
     f = whitening_filters(coefs)
     beta = np.empty((m, k))
     cov = np.empty((m, k, k))
+    dof = np.full(m, float(n - k))
     chunk = max(1, int(CHUNK_BYTES // (n * k * 8)))
     by_order = np.argsort(orders, kind="stable")  # chunks of similar AR order
     for start in range(0, m, chunk):
@@ -230,12 +253,15 @@ def fit_ar(
         XT, yw = whiten_design(X, fc), whiten_data(Y[:, sel], fc).T
         beta[sel], gram_inv = batched_wls(XT, yw)
         r = yw - predict(XT, beta[sel])
-        sigma2 = np.einsum("mn,mn->m", r, r) / (n - k)
-        cov[sel] = sigma2[:, None, None] * gram_inv
+        if hac_lags is None:
+            sigma2 = np.einsum("mn,mn->m", r, r) / (n - k)
+            cov[sel] = sigma2[:, None, None] * gram_inv
+        else:
+            cov[sel], dof[sel] = hac_covariance(XT, r, lags=hac_lags)
     return SolverResult(
         beta=beta,
         cov=cov,
-        dof=np.full(m, float(n - k)),
+        dof=dof,
         ar_order=orders,
         n_iter=np.ones(m, int),
     )

@@ -34,6 +34,12 @@ Per channel, vectorised across the channels of one design:
    H = diag(w) − A(AᵀA)⁻¹Aᵀ with A = diag(w) X_f, dof = tr(HᵀH)² / tr((HᵀH)²).
    The toolbox forms H (n × n); :func:`satterthwaite_dof` gets both traces from
    k × k matrices in O(n k²) (derivation in its docstring).
+
+Steps 3-4 are the toolbox's model-based inference (``hac_lags=None``); it is
+anticonservative on realistic fNIRS noise (docs/glm.md). With ``hac_lags``,
+cov and dof come instead from the sandwich of :mod:`._hac` (bread with the
+bisquare's ψ', pooled noise correlation, Worsley-Friston dof), which is what
+:func:`nirsflow.glm.fit_glm` uses by default (``GLMConfig.inference``).
 """
 
 from __future__ import annotations
@@ -50,6 +56,7 @@ from ._ar import (
     whiten_design,
     whitening_filters,
 )
+from ._hac import bisquare_dpsi, hac_covariance
 from ._ols import SolverResult, fit_ols
 
 _INNER_TOL = 1e-4
@@ -78,7 +85,7 @@ def mad_sigma(r: np.ndarray, k: int) -> np.ndarray:
 
 
 def robust_ar_coefficients(
-    resid: np.ndarray, *, pmax: int, c: float = 4.685
+    resid: np.ndarray, *, pmax: int, c: float = 4.685, loading: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """AR fit that ignores additive outliers (toolbox ``robust_ar_fit.m``).
 
@@ -91,17 +98,19 @@ def robust_ar_coefficients(
     resid : ndarray of shape (n_times, m)
     pmax : int
     c : float
+    loading : float
+        White-noise loading of both AR fits (:func:`._ar.fit_ar_coefficients`).
 
     Returns
     -------
     coefs, orders : as :func:`nirsflow.glm._ar.fit_ar_coefficients`
     """
-    coefs, _ = fit_ar_coefficients(resid, pmax=pmax)
+    coefs, _ = fit_ar_coefficients(resid, pmax=pmax, loading=loading)
     innov = whiten_data(resid, whitening_filters(coefs))
     mad = np.median(np.abs(innov - np.median(innov, axis=0)), axis=0) / _MAD_NORMAL
     mad = np.where(mad > 0, mad, 1.0)
     w = tukey_bisquare(innov / (c * mad))
-    return fit_ar_coefficients(w * resid, pmax=pmax)
+    return fit_ar_coefficients(w * resid, pmax=pmax, loading=loading)
 
 
 def _robust_sigma(radj: np.ndarray, s: np.ndarray, h: np.ndarray, c: float, k: int) -> np.ndarray:
@@ -251,6 +260,8 @@ def fit_ar_irls(
     tol: float = 0.01,
     max_iter: int = 10,
     robust_ar: bool = True,
+    ar_loading: float = 0.0,
+    hac_lags: int | None = None,
 ) -> SolverResult:
     """AR-IRLS of every channel on the shared design X (Barker et al. 2013).
 
@@ -270,6 +281,12 @@ def fit_ar_irls(
         Outer iterations at most.
     robust_ar : bool, default=True
         Fit the AR model robustly (:func:`robust_ar_coefficients`).
+    ar_loading : float, default=0
+        White-noise loading of the AR fits (:func:`._ar.fit_ar_coefficients`).
+    hac_lags : int, optional
+        If given, cov and dof are the pooled-correlation sandwich of
+        :func:`._hac.hac_covariance` with this largest lag (samples),
+        computed on the last pass's whitened design, residual and weights.
 
     Returns
     -------
@@ -291,9 +308,9 @@ def fit_ar_irls(
             break
         resid = Y[:, idx] - X @ beta[idx].T
         if robust_ar:
-            coefs, orders[idx] = robust_ar_coefficients(resid, pmax=pmax, c=c)
+            coefs, orders[idx] = robust_ar_coefficients(resid, pmax=pmax, c=c, loading=ar_loading)
         else:
-            coefs, orders[idx] = fit_ar_coefficients(resid, pmax=pmax)
+            coefs, orders[idx] = fit_ar_coefficients(resid, pmax=pmax, loading=ar_loading)
         by_order = np.argsort(orders[idx], kind="stable")  # chunks of similar AR order
         for start in range(0, idx.size, chunk):
             loc = by_order[start : start + chunk]
@@ -309,5 +326,11 @@ def fit_ar_irls(
             final = ~active[sel]  # the dof is only needed from a channel's last pass
             if final.any():
                 pick = slice(None) if final.all() else final
-                dof[sel[final]] = satterthwaite_dof(w[pick], XT[pick])
+                if hac_lags is None:
+                    dof[sel[final]] = satterthwaite_dof(w[pick], XT[pick])
+                else:
+                    r = yw[pick] - predict(XT[pick], new[pick])
+                    cov[sel[final]], dof[sel[final]] = hac_covariance(
+                        XT[pick], r, w=w[pick], dpsi=bisquare_dpsi(w[pick]), lags=hac_lags
+                    )
     return SolverResult(beta=beta, cov=cov, dof=dof, ar_order=orders, n_iter=n_iter)

@@ -27,19 +27,71 @@ from ._short import design_groups
 
 logger = logging.getLogger(__name__)
 
+#: AR white-noise loading on band-passed recordings (``GLMConfig.ar_loading = None``).
+FILTERED_AR_LOADING = 1.0
+
 
 def pmax_samples(sfreq: float, config: GLMConfig) -> int:
     """Pmax = round(pmax_s · fs), at least 1."""
     return max(1, int(round(config.pmax_s * sfreq)))
 
 
-def solve(X: np.ndarray, Y: np.ndarray, *, sfreq: float, config: GLMConfig) -> SolverResult:
-    """Run the configured solver on a shared design X (n, k) and data Y (n, m)."""
+def was_filtered(info: mne.Info) -> bool:
+    """Whether MNE records a high-pass or a low-pass below Nyquist on the recording."""
+    return bool(info["highpass"] and info["highpass"] > 0) or (
+        info["lowpass"] is not None and info["lowpass"] < 0.95 * info["sfreq"] / 2
+    )
+
+
+MAX_TRIMMED_SHARE = 0.1
+"""The FIR-padded ends are left out only when together they are at most this share of the
+recording: in a 45-min session (the paper's) 2 × 82.5 s is 6 %; in a short recording the
+samples lost (and with them the responses of the first and last trials) cost more than the
+non-stationary noise there."""
+
+
+def filter_edge_samples(info: mne.Info) -> int:
+    """Samples at each end of a high-passed recording that the FIR's padding reaches.
+
+    A zero-phase Hamming FIR of MNE's automatic length, 3.3 / Δf seconds for a
+    transition band Δf (``mne.filter.create_filter``), spreads its padding half a
+    length into the recording; with the preprocessing's Δf = min(0.02 Hz, l_freq)
+    (:func:`._design.filter_like_data`) that is 3.3 / (2 Δf) seconds, 82.5 s for
+    the paper's 0.04 Hz. The noise there is not stationary (it mirrors the
+    inside), so a fit that assumes stationary noise leaves those samples out.
+    """
+    l_freq = info["highpass"] or 0.0
+    if l_freq <= 0:
+        return 0
+    return int(np.ceil(3.3 / (2.0 * min(0.02, l_freq)) * info["sfreq"]))
+
+
+def solve(
+    X: np.ndarray,
+    Y: np.ndarray,
+    *,
+    sfreq: float,
+    config: GLMConfig,
+    inference: str = "model",
+    filtered: bool = False,
+) -> SolverResult:
+    """Run the configured solver on a shared design X (n, k) and data Y (n, m).
+
+    ``inference="robust"`` replaces the model-based covariance and dof by the
+    pooled-correlation sandwich (:mod:`._hac`) with correlations up to
+    ``config.hac_lag_s`` seconds.
+    """
     method = config.method
+    hac = None if inference == "model" else max(1, int(round(config.hac_lag_s * sfreq)))
+    extra = {"hac_lags": hac}
+    loading = config.ar_loading
+    if loading is None:
+        loading = FILTERED_AR_LOADING if filtered else 0.0
     if method == "ols":
-        return fit_ols(X, Y)
+        return fit_ols(X, Y, **extra)
     if method == "ar":
-        return fit_ar(X, Y, pmax=pmax_samples(sfreq, config), order=config.ar_order)
+        return fit_ar(X, Y, pmax=pmax_samples(sfreq, config), order=config.ar_order,
+                      ar_loading=loading, **extra)
     if method == "ar-irls":
         return fit_ar_irls(
             X,
@@ -49,6 +101,8 @@ def solve(X: np.ndarray, Y: np.ndarray, *, sfreq: float, config: GLMConfig) -> S
             tol=config.tol,
             max_iter=config.max_iter,
             robust_ar=config.robust_ar,
+            ar_loading=loading,
+            **extra,
         )
     assert_never(method)
 
@@ -100,12 +154,31 @@ def fit_glm(
     data = raw_haemo.get_data()
     types = raw_haemo.get_channel_types()
     sfreq = raw_haemo.info["sfreq"]
+    inference = config.inference
+    filtered = was_filtered(raw_haemo.info)
+    if inference == "model" and (filtered or config.method != "ar-irls"):
+        logger.warning(
+            "GLM: inference = 'model' — the %s p-values are not calibrated on %s "
+            "(null false-positive share far above 0.05, docs/glm.md); use inference = 'robust'",
+            config.method, "band-passed data" if filtered else "coloured fNIRS noise",
+        )
+    elif filtered:
+        logger.info("GLM: band-passed data; p from the pooled-correlation sandwich "
+                    "(null false-positive share 0.07-0.08 at p < 0.05, docs/glm.md)")
+    keep = slice(None)
+    edge = filter_edge_samples(raw_haemo.info) if config.trim_filter_edges else 0
+    if edge and 2 * edge <= MAX_TRIMMED_SHARE * data.shape[1]:
+        keep = slice(edge, data.shape[1] - edge)
+        logger.info("GLM: %.1f s at each end left out (band-pass padding)", edge / sfreq)
+    elif edge:
+        logger.info("GLM: band-pass edges (%.1f s each) kept: leaving them out would drop more "
+                    "than %.0f %% of the recording", edge / sfreq, 100 * MAX_TRIMMED_SHARE)
     fits = []
     for group in groups:
         full = pd.concat([design, group.extra], axis=1)
-        X = full.to_numpy(float)
+        X = full.to_numpy(float)[keep]
         check_design(X, list(full.columns))
-        Y = data[group.picks].T
+        Y = data[group.picks].T[keep]
         if not np.isfinite(Y).all():
             bad = [raw_haemo.ch_names[p] for p in group.picks[~np.isfinite(Y).all(axis=0)]]
             raise UserError(
@@ -121,7 +194,8 @@ def fit_glm(
                 ch_names=tuple(raw_haemo.ch_names[p] for p in group.picks),
                 chroma=tuple(types[p] for p in group.picks),
                 regressors=tuple(full.columns),
-                solver=solve(X, Y, sfreq=sfreq, config=config),
+                solver=solve(X, Y, sfreq=sfreq, config=config, inference=inference,
+                             filtered=filtered),
             )
         )
     return GLMResult(

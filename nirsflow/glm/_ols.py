@@ -56,7 +56,12 @@ def check_design(X: np.ndarray, names: list[str] | None = None) -> None:
         )
 
 
-def fit_ols(X: np.ndarray, Y: np.ndarray) -> SolverResult:
+def fit_ols(
+    X: np.ndarray,
+    Y: np.ndarray,
+    *,
+    hac_lags: int | None = None,
+) -> SolverResult:
     """OLS of every channel on the shared design X.
 
     Parameters
@@ -65,6 +70,9 @@ def fit_ols(X: np.ndarray, Y: np.ndarray) -> SolverResult:
         Design (full column rank).
     Y : ndarray of shape (n_times, m)
         Data, one column per channel.
+    hac_lags : int, optional
+        Pooled-correlation sandwich covariance and effective dof instead of
+        σ̂²(XᵀX)⁻¹ and n − k (:func:`._hac.hac_covariance`; largest lag, samples).
 
     Returns
     -------
@@ -78,10 +86,17 @@ def fit_ols(X: np.ndarray, Y: np.ndarray) -> SolverResult:
     r_inv = solve_triangular(r, np.eye(k))
     xtx_inv = r_inv @ r_inv.T
     m = Y.shape[1]
+    cov = sigma2[:, None, None] * xtx_inv[None]
+    dof = np.full(m, float(n - k))
+    if hac_lags is not None:
+        from ._hac import hac_covariance
+
+        XT = np.broadcast_to(X.T, (m, k, n))
+        cov, dof = hac_covariance(XT, resid.T, lags=hac_lags)
     return SolverResult(
         beta=beta.T,
-        cov=sigma2[:, None, None] * xtx_inv[None],
-        dof=np.full(m, float(n - k)),
+        cov=cov,
+        dof=dof,
         ar_order=np.zeros(m, int),
         n_iter=np.ones(m, int),
     )

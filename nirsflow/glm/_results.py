@@ -124,7 +124,9 @@ class GLMResult:
             contrast or regressor name), beta (data unit, mol/L for MNE
             haemoglobin, per unit regressor), se (its standard error), t
             (beta / se), p (two-sided, t distribution with dof), dof (degrees
-            of freedom: n − k for OLS and AR, Satterthwaite for AR-IRLS),
+            of freedom: with ``inference="robust"`` (the default) Worsley &
+            Friston's effective dof of the pooled-correlation sandwich; with
+            ``"model"`` n − k for OLS and AR, Satterthwaite for AR-IRLS),
             method. Sorted by channel (recording order), then condition order.
         """
         frames = []

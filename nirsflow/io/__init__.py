@@ -6,7 +6,8 @@ importing ``nirsflow.io`` stays cheap:
 - :mod:`nirsflow.io.raw` — ``read_raw`` (SNIRF, NIRx folders, BIDS ``nirs/`` paths)
 - :mod:`nirsflow.io.events` — ``read_events``, ``write_events`` (BIDS events.tsv)
 - :mod:`nirsflow.io.schemas` — the MCAP JSON schemas shared with the simulator
-- :mod:`nirsflow.io.trial_log` — ``TrialLogWriter``, ``read_trial_log``, ``TrialLog``
+- :mod:`nirsflow.io.trial_log` — ``read_trial_log``, ``TrialLog``, ``iter_trial_images``
+  (the writer is the simulator's: ``sim.trial_log_writer``)
 - :mod:`nirsflow.io.study_folder` — ``discover_study``
 """
 
@@ -20,7 +21,7 @@ _LAZY = {
     "read_raw": "raw",
     "read_events": "events",
     "write_events": "events",
-    "TrialLogWriter": "trial_log",
+    "iter_trial_images": "trial_log",
     "TrialLog": "trial_log",
     "read_trial_log": "trial_log",
     "discover_study": "study_folder",

@@ -13,6 +13,7 @@ import logging
 import os
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from ..errors import UserError
@@ -21,6 +22,8 @@ from ._atomic import atomic_write_text
 logger = logging.getLogger(__name__)
 
 REQUIRED_COLUMNS = ("onset", "duration", "trial_type")
+
+__all__ = ["REQUIRED_COLUMNS", "check_events_in_recording", "read_events", "write_events"]
 
 
 def read_events(path: str | os.PathLike) -> pd.DataFrame:
@@ -72,6 +75,10 @@ def read_events(path: str | os.PathLike) -> pd.DataFrame:
     if onset.isna().any():
         row = int(onset.isna().to_numpy().argmax()) + 2
         raise UserError(f"onset missing or not a number on line {row}", path=path)
+    if not np.all(np.isfinite(onset)):
+        row = int((~np.isfinite(onset)).to_numpy().argmax()) + 2
+        raise UserError(f"onset is not finite on line {row}", path=path,
+                        hint="give onsets in seconds from the first sample")
     duration = pd.to_numeric(df["duration"], errors="coerce")
     bad = duration.isna() & df["duration"].notna()
     if bad.any():
@@ -83,13 +90,42 @@ def read_events(path: str | os.PathLike) -> pd.DataFrame:
     if (duration < 0).any():
         row = int((duration < 0).to_numpy().argmax()) + 2
         raise UserError(f"negative duration on line {row}", path=path)
-    if df["trial_type"].isna().any():
-        row = int(df["trial_type"].isna().to_numpy().argmax()) + 2
-        raise UserError(f"trial_type missing on line {row}", path=path)
+    if not np.all(np.isfinite(duration)):
+        row = int((~np.isfinite(duration)).to_numpy().argmax()) + 2
+        raise UserError(f"duration is not finite on line {row}", path=path,
+                        hint="give durations in seconds")
+    blank = df["trial_type"].isna() | (df["trial_type"].astype(str).str.strip() == "")
+    if blank.any():
+        row = int(blank.to_numpy().argmax()) + 2
+        raise UserError(f"trial_type missing or empty on line {row}", path=path,
+                        hint="name the condition of every event")
     out = df.assign(onset=onset.astype(float), duration=duration.astype(float))
     out["trial_type"] = out["trial_type"].astype(str)
     rest = [c for c in out.columns if c not in REQUIRED_COLUMNS]
     return out[[*REQUIRED_COLUMNS, *rest]].reset_index(drop=True)
+
+
+def check_events_in_recording(events: pd.DataFrame, duration_s: float,
+                              path: str | os.PathLike | None = None, *,
+                              recording: str | os.PathLike | None = None) -> None:
+    """Every event must lie inside the recording: ``0 <= onset`` and ``onset + duration <=
+    duration_s`` (half a second of slack for rounding of the session clock).
+
+    Raises
+    ------
+    UserError
+        Naming the events file, the event and the recording.
+    """
+    slack = 0.5
+    onset = events["onset"].to_numpy(float)
+    end = onset + events["duration"].to_numpy(float)
+    bad = (onset < -slack) | (end > duration_s + slack)
+    if bad.any():
+        i = int(np.argmax(bad))
+        rec = f" {recording}" if recording is not None else ""
+        raise UserError(f"event {events['trial_type'].iloc[i]!r} ({onset[i]:g} s to {end[i]:g} s) "
+                        f"lies outside the {duration_s:g} s recording{rec}",
+                        path=path, hint="check the onsets and durations against the recording")
 
 
 def write_events(df: pd.DataFrame, path: str | os.PathLike) -> None:

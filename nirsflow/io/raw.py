@@ -25,7 +25,6 @@ import contextlib
 import io
 import logging
 import os
-import re
 import warnings
 from pathlib import Path
 
@@ -34,14 +33,15 @@ import numpy as np
 import pandas as pd
 
 from ..errors import UserError
+from ..nirs import CHANNEL_NAME, FNIRS_TYPES, source_path
 
 logger = logging.getLogger(__name__)
 
 __all__ = ["read_raw", "signal_kind"]
 
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
-_CHANNEL_NAME = re.compile(r"^S(\d+)_D(\d+) (\S+)$")
-_FNIRS_TYPES = {"fnirs_cw_amplitude", "fnirs_od", "hbo", "hbr"}
+_CHANNEL_NAME = CHANNEL_NAME
+_FNIRS_TYPES = set(FNIRS_TYPES)
 _ONE_WAVELENGTH_HINT = "the analysis needs two wavelengths per channel; give the full recording"
 
 _KIND_BY_TYPES = {
@@ -71,16 +71,11 @@ def signal_kind(raw: mne.io.BaseRaw) -> str:
         raise UserError(
             f"expected fNIRS channels of one kind (intensity, optical density or HbO+HbR), "
             f"found: {found}",
-            path=_source(raw),
+            path=source_path(raw),
             hint="give a recording holding one kind of fNIRS signal",
         )
     return kind
 
-
-
-def _source(raw: mne.io.BaseRaw) -> str | None:
-    names = getattr(raw, "filenames", None) or ()
-    return str(names[0]) if names and names[0] is not None else None
 
 
 def read_raw(path: str | os.PathLike) -> mne.io.BaseRaw:
@@ -115,6 +110,10 @@ def read_raw(path: str | os.PathLike) -> mne.io.BaseRaw:
     # MNE's readers warn through warnings.warn and, in some set-ups, also print the
     # warning on stdout; both are caught here and logged once, so that commands
     # whose stdout is data (``nirsflow qc --csv``) stay clean.
+    if reader == "snirf":
+        _check_snirf_lengths(target)
+    else:
+        _check_nirx_lengths(target)
     with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stdout(io.StringIO()):
         warnings.simplefilter("always")
         try:
@@ -174,8 +173,11 @@ def _apply_channels_sidecar(raw: mne.io.BaseRaw, target: Path) -> None:
         table = pd.read_csv(sidecar, sep="\t", dtype=str, keep_default_na=False)
     except (OSError, pd.errors.ParserError, UnicodeDecodeError) as err:
         raise UserError(f"cannot read channels sidecar ({err})", path=sidecar) from None
-    if not {"name", "status"} <= set(table.columns):
-        logger.warning("%s: no name/status columns; ignored", sidecar)
+    if "status" not in table.columns:  # optional in BIDS: no channel marked bad
+        logger.debug("%s: no status column; no channel marked bad", sidecar)
+        return
+    if "name" not in table.columns:
+        logger.warning("%s: no name column; ignored", sidecar)
         return
     bad = set(table.loc[table["status"].str.strip().str.lower() == "bad", "name"])
     bads = [ch for ch in raw.ch_names if ch in bad]
@@ -216,6 +218,82 @@ def _resolve(path: Path) -> tuple[Path, str]:
         path=path,
         hint="give a .snirf file, a NIRx folder (with .hdr/.wl1) or a BIDS nirs/ folder",
     )
+
+
+def _check_snirf_lengths(target: Path) -> None:
+    """Each ``/nirs*/data*`` block: a ``time`` vector as long as ``dataTimeSeries``, finite and
+    increasing, or the two-element ``[start, spacing]`` form (SNIRF specification,
+    ``/nirs(i)/data(j)/time``). MNE reads a mismatched file without a word."""
+    import h5py
+
+    try:
+        f = h5py.File(target, "r")
+    except OSError:
+        return  # not HDF5 or unreadable: MNE's reader gives the error
+    with f:
+        for nirs in sorted(k for k in f if k.startswith("nirs")):
+            group = f[nirs]
+            if not isinstance(group, h5py.Group):
+                continue
+            for data in sorted(k for k in group if k.startswith("data")):
+                block = group[data]
+                if not isinstance(block, h5py.Group) or "time" not in block:
+                    continue
+                if "dataTimeSeries" not in block:
+                    continue
+                where = f"/{nirs}/{data}"
+                try:
+                    time = np.asarray(block["time"][()], dtype=float).ravel()
+                    n = block["dataTimeSeries"].shape[0]
+                except (OSError, ValueError, TypeError) as err:
+                    raise UserError(f"{where} cannot be read ({err})", path=target,
+                                    hint="the file may be truncated; re-export it") from None
+                if time.size == 2 and n != 2:  # [start, spacing]
+                    if not (np.all(np.isfinite(time)) and time[1] > 0):
+                        raise UserError(f"{where}/time is [start, spacing] with a spacing "
+                                        f"that is not a positive number ({time[1]:g})",
+                                        path=target, hint="re-export the recording")
+                    continue
+                if time.size != n:
+                    raise UserError(f"{where}/time has {time.size} samples but "
+                                    f"dataTimeSeries has {n}", path=target,
+                                    hint="the file is damaged or was cut; re-export it from "
+                                         "the device software")
+                if not np.all(np.isfinite(time)) or np.any(np.diff(time) <= 0):
+                    raise UserError(f"{where}/time is not finite and strictly increasing",
+                                    path=target, hint="re-export the recording")
+
+
+def _check_nirx_lengths(target: Path) -> None:
+    """A NIRx recording's ``.wl1`` and ``.wl2`` must have as many complete rows as each other
+    (a file cut in half, or mid-row, would otherwise be read as a shorter recording)."""
+    folder = target.parent if target.is_file() else target
+    counts = {}
+    for ext in ("wl1", "wl2"):
+        files = sorted(folder.glob(f"*.{ext}"))
+        if len(files) != 1:
+            continue
+        rows, widths = 0, set()
+        with open(files[0], "rb") as fh:
+            text = fh.read()
+        if text and not text.endswith(b"\n"):
+            raise UserError("ends in the middle of a row (the file was cut)", path=files[0],
+                            hint="copy the whole recording again from the device")
+        for line in text.splitlines():
+            if line.strip():
+                rows += 1
+                widths.add(len(line.split()))
+        if len(widths) > 1:
+            raise UserError(f"rows have different numbers of values ({sorted(widths)})",
+                            path=files[0], hint="the file is damaged; copy it again")
+        counts[files[0]] = rows
+    if len(counts) == 2:
+        (p1, n1), (p2, n2) = counts.items()
+        if n1 != n2:
+            short = p1 if n1 < n2 else p2
+            raise UserError(f"has {min(n1, n2)} samples but its other wavelength has "
+                            f"{max(n1, n2)}", path=short,
+                            hint="the file was cut; copy the whole recording again")
 
 
 def _is_nirx_folder(folder: Path) -> bool:

@@ -63,6 +63,13 @@ SYNC_EVENTS = (
     "collision_onset",
     "haptic_onset",
     "viewpoint_change",
+    # the human session (sim.session): protocol phases, an experimenter's
+    # abort and notes
+    "practice_start",
+    "baseline_start",
+    "rest_start",
+    "trial_aborted",
+    "note",
 )
 """Values of ``nirsflow.SyncTag.event``."""
 

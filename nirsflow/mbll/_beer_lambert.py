@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike
 
 from nirsflow.errors import UserError
 
-from ._domain import _source_of, channel_wavelengths, fnirs_picks, require_finite
+from ..nirs import channel_wavelengths, fnirs_picks, require_finite, source_path
 from ._dpf import dpf_scholkmann_wolf
 from ._extinction import NATURAL_LOG_FACTOR, extinction_coefficients
 
@@ -92,7 +92,7 @@ def beer_lambert(
         raise UserError(
             f"{_WHAT} needs two or more wavelengths, the recording has "
             f"{wavelengths.astype(int).tolist()} nm",
-            path=_source_of(raw_od),
+            path=source_path(raw_od),
         )
     extinction_coefficients(wavelengths)  # checks the wavelengths lie in the table
     distances = mne.preprocessing.nirs.source_detector_distances(raw_od.info, picks=picks)
@@ -100,7 +100,7 @@ def beer_lambert(
     if not usable.any():
         raise UserError(
             "source-detector distances are all zero or missing",
-            path=_source_of(raw_od),
+            path=source_path(raw_od),
             hint="the recording needs optode positions (a montage) for the Beer-Lambert law",
         )
     factors = _pathlength_factors(wavelengths, ppf, age_years)

@@ -1,96 +1,10 @@
-"""Input-domain checks shared by the signal kernels (MBLL, motion, filters).
+"""The fNIRS domain checks, now in :mod:`nirsflow.nirs` (re-exported for the MBLL kernels)."""
 
-MNE keeps the kind of fNIRS signal in each channel's type: ``fnirs_cw_amplitude``
-(raw intensity), ``fnirs_od`` (optical density), ``hbo`` / ``hbr`` (haemoglobin
-concentration, mol/L). Each public function checks the kind first and raises
-:class:`nirsflow.errors.UserError` naming the domain it needs, as MNE does
-("... should be run on optical density data").
-"""
-
-from __future__ import annotations
-
-import re
-
-import numpy as np
-from mne.io import BaseRaw
-
-from nirsflow.errors import UserError
-
-#: Human names of MNE's fNIRS channel types.
-KIND_NAMES = {
-    "fnirs_cw_amplitude": "raw intensity (continuous-wave amplitude)",
-    "fnirs_od": "optical density",
-    "hbo": "haemoglobin concentration",
-    "hbr": "haemoglobin concentration",
-}
-
-#: MNE's fNIRS channel name: ``S<source>_D<detector> <wavelength nm>``; MNE takes the
-#: nominal wavelength from the name, rounded to an integer, and so do we.
-_CHANNEL_NAME = re.compile(r"^S(\d+)_D(\d+) (\d+(?:\.\d*)?)$")
-
-
-def _source_of(raw: BaseRaw) -> str | None:
-    filenames = getattr(raw, "filenames", None) or [None]
-    return None if filenames[0] is None else str(filenames[0])
-
-
-def fnirs_picks(raw: BaseRaw, kinds: tuple[str, ...], *, what: str) -> np.ndarray:
-    """Indices of the channels of the given kinds, or a UserError naming the domain.
-
-    Parameters
-    ----------
-    raw : mne.io.BaseRaw
-        The recording.
-    kinds : tuple of str
-        Accepted MNE channel types, e.g. ``("fnirs_od",)``.
-    what : str
-        The method's name for the message, e.g. ``"Wavelet motion correction"``.
-
-    Returns
-    -------
-    picks : ndarray of int, shape (n_picked,)
-        Channel indices of the accepted kinds, in recording order.
-    """
-    if not isinstance(raw, BaseRaw):
-        raise TypeError(f"{what} takes an mne.io.Raw, got {type(raw).__name__}")
-    types = np.asarray(raw.get_channel_types())
-    picks = np.flatnonzero(np.isin(types, kinds))
-    if picks.size == 0:
-        wanted = " or ".join(dict.fromkeys(KIND_NAMES[k] for k in kinds))
-        found = ", ".join(sorted(set(types))) or "no channels"
-        raise UserError(
-            f"{what} should be run on {wanted} data, but the recording holds {found}",
-            path=_source_of(raw),
-            hint="run the preprocessing steps in order (intensity -> optical density -> "
-            "motion correction -> filter -> Beer-Lambert)",
-        )
-    return picks
-
-
-def require_finite(raw: BaseRaw, picks: np.ndarray, *, what: str) -> None:
-    """Raise a UserError if any picked sample is NaN or infinite."""
-    data = raw.get_data(picks=picks)
-    bad = ~np.isfinite(data)
-    if bad.any():
-        channels = [raw.ch_names[picks[i]] for i in np.flatnonzero(bad.any(axis=1))]
-        listed = ", ".join(channels[:3]) + (" ..." if len(channels) > 3 else "")
-        raise UserError(
-            f"{what}: {int(bad.sum())} samples are NaN or infinite (channels {listed})",
-            path=_source_of(raw),
-            hint="interpolate or drop those samples/channels before preprocessing",
-        )
-
-
-def channel_wavelengths(raw: BaseRaw, picks: np.ndarray) -> np.ndarray:
-    """Nominal wavelength (nm) of each picked channel, shape (n_picked,), from its name."""
-    wavelengths = []
-    for i in picks:
-        match = _CHANNEL_NAME.match(raw.ch_names[i])
-        if match is None:
-            raise UserError(
-                f"channel {raw.ch_names[i]!r} is not named 'S<n>_D<m> <wavelength>'",
-                path=_source_of(raw),
-                hint="read the recording with nirsflow.io.read_raw (MNE's readers)",
-            )
-        wavelengths.append(round(float(match.group(3))))
-    return np.array(wavelengths, float)
+from nirsflow.nirs import (  # noqa: F401
+    CHANNEL_NAME,
+    FNIRS_TYPES,
+    channel_wavelengths,
+    fnirs_picks,
+    require_finite,
+    source_path,
+)

@@ -7,7 +7,7 @@ import logging
 import mne
 from mne.io import BaseRaw
 
-from ._domain import fnirs_picks, require_finite
+from ..nirs import fnirs_picks, require_finite
 
 logger = logging.getLogger(__name__)
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import mne
 from mne.io import BaseRaw
 
-from nirsflow.mbll._domain import fnirs_picks, require_finite
+from nirsflow.nirs import fnirs_picks, require_finite
 
 
 def tddr(raw_od: BaseRaw) -> BaseRaw:

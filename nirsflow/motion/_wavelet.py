@@ -44,7 +44,7 @@ import pywt
 from mne.io import BaseRaw
 
 from nirsflow.errors import UserError
-from nirsflow.mbll._domain import _source_of, fnirs_picks, require_finite
+from nirsflow.nirs import fnirs_picks, require_finite, source_path
 
 logger = logging.getLogger(__name__)
 
@@ -268,6 +268,6 @@ def wavelet_motion_correction(
     try:
         raw._data[picks] = wavelet_correct(raw._data[picks], iqr=iqr, wavelet=wavelet, level=level)
     except UserError as error:
-        raise UserError(error.message, path=_source_of(raw_od), hint=error.hint) from None
+        raise UserError(error.message, path=source_path(raw_od), hint=error.hint) from None
     logger.debug("wavelet motion correction: %d channels, iqr=%g", picks.size, iqr)
     return raw

@@ -9,14 +9,13 @@ whole, as MNE's ``_fnirs_spread_bads`` does.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
 import mne
 import numpy as np
 
-_CHANNEL_NAME = re.compile(r"^S(\d+)_D(\d+) (\S+)$")
-_FNIRS_TYPES = ("fnirs_cw_amplitude", "fnirs_od", "hbo", "hbr")
+from ..nirs import CHANNEL_NAME as _CHANNEL_NAME
+from ..nirs import FNIRS_TYPES as _FNIRS_TYPES
 
 
 @dataclass(frozen=True)

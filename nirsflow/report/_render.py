@@ -75,13 +75,18 @@ def fmt_omnibus(row: pd.Series) -> str:
     return f"F({df1:g}, {df2:g}) = {row['statistic']:.2f}, p {p}, ηp² = {row['effect_size']:.3f}"
 
 
-def fmt_contrast(row: pd.Series) -> str:
+def fmt_contrast(row: pd.Series, *, title=str.capitalize) -> str:
     """``Egocentric < Exocentric (p = 0.014)``: lower modality first, BH-adjusted p.
 
-    The direction comes from ``estimate`` (a − b); a zero estimate prints ``≠``.
+    The direction comes from ``rank_diff`` (W+ − W−, or t: the signed ranks, as
+    in ``nirsflow.compare.verdicts``), or from ``estimate`` (a − b) for a tests
+    table without that column; zero prints ``≠``.
+    ``title`` prints a level (``str.capitalize`` for the paper's modalities).
     """
-    a, b = row["a"].capitalize(), row["b"].capitalize()
-    est = row["estimate"]
+    a, b = title(str(row["a"])), title(str(row["b"]))
+    est = row.get("rank_diff", np.nan)
+    if not np.isfinite(est):
+        est = row["estimate"]
     if est > 0:
         text = f"{b} < {a}"
     elif est < 0:

@@ -1,9 +1,11 @@
 """The tidy measures table: its columns, checks, and complete-case selection.
 
 The group level of the paper (IV-D, V) works on one value per participant,
-modality, delay, measure and ROI. This module checks a ``measures`` table
-against that contract and picks, for one test, the participants with every
-cell the test needs (the others are dropped with a warning listing who).
+cell of the design (modality × delay in the paper; any one- or two-factor
+within-subject design, :class:`nirsflow.config.DesignConfig`), measure and
+ROI. This module checks a ``measures`` table against that contract and picks,
+for one test, the participants with every cell the test needs (the others are
+dropped with a warning listing who).
 """
 
 from __future__ import annotations
@@ -14,78 +16,119 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
+from ..config.design import PAPER_DESIGN, DesignConfig
 from ..errors import UserError
 
 logger = logging.getLogger(__name__)
 
 #: The modalities of the paper (IV-A), in the order tables and figures use.
-MODALITIES: tuple[str, ...] = ("egocentric", "haptic", "exocentric")
+MODALITIES: tuple[str, ...] = tuple(PAPER_DESIGN.factors[0].levels)
 
-#: Columns of ``measures.csv``, in order.
+#: Columns of ``measures.csv`` for the paper's design, in order (:func:`measures_columns`).
 MEASURES_COLUMNS: tuple[str, ...] = ("participant", "modality", "delay", "measure", "roi", "value")
 
-#: Columns of ``tests.csv``: the contract's eleven, then the documented extras.
+#: Columns of ``tests.csv`` for the paper's design: the contract's eleven, then the
+#: documented extras (:func:`tests_columns` for another design).
 TESTS_COLUMNS: tuple[str, ...] = (
     "measure", "roi", "delay", "test", "a", "b", "statistic", "p", "p_adj", "effect_size", "n",
     "df1", "df2", "eps", "estimate", "label", "choice",
+    "rank_diff", "p_method", "ci_low", "ci_high", "after_ns_omnibus",
 )
 
 
-def check_measures(measures: pd.DataFrame) -> pd.DataFrame:
+def measures_columns(design: DesignConfig = PAPER_DESIGN) -> tuple[str, ...]:
+    """Columns of ``measures.csv`` for ``design``: participant, its factors, measure, roi, value."""
+    return ("participant", *design.names, "measure", "roi", "value")
+
+
+def tests_columns(design: DesignConfig = PAPER_DESIGN) -> tuple[str, ...]:
+    """Columns of ``tests.csv`` for ``design``: measure, roi, the second factor (if any), the rest.
+
+    For the paper's design this is :data:`TESTS_COLUMNS` (``delay`` third).
+    """
+    by = () if design.by is None else (design.by.name,)
+    return ("measure", "roi", *by, *TESTS_COLUMNS[3:])
+
+
+def check_measures(measures: pd.DataFrame, design: DesignConfig = PAPER_DESIGN) -> pd.DataFrame:
     """Validate a measures table and return a normalised copy.
 
     Parameters
     ----------
     measures : DataFrame
-        Columns ``participant`` (str), ``modality`` (one of :data:`MODALITIES`),
-        ``delay`` (float, seconds), ``measure`` (str), ``roi`` (str, "" for
-        behavioural measures), ``value`` (float).
+        Columns ``participant`` (str), one per factor of ``design`` (for the
+        paper's: ``modality``, one of :data:`MODALITIES`, and ``delay``, float
+        seconds), ``measure`` (str), ``roi`` (str, "" for behavioural
+        measures), ``value`` (float).
+    design : DesignConfig, default the paper's 3 × 4
+        Named levels must be the factor's (matched case-insensitively);
+        numeric levels must be numbers (values outside the listed levels are
+        kept and ordered by value).
 
     Returns
     -------
     DataFrame
-        A copy with those columns only, typed (participant/measure/roi as str,
-        delay/value as float) and rows with a missing value removed.
+        A copy with those columns only, typed (participant/measure/roi and
+        named levels as str, numeric levels and value as float) and rows with
+        a missing value removed.
 
     Raises
     ------
     UserError
-        A column is missing, a modality is unknown, a delay is not numeric, or
-        one cell holds more than one value.
+        A column is missing, a named level is unknown, a numeric level is not
+        a number, or one cell holds more than one value.
     """
     if not isinstance(measures, pd.DataFrame):
         raise UserError(f"measures must be a pandas DataFrame, got {type(measures).__name__}")
-    missing = [c for c in MEASURES_COLUMNS if c not in measures.columns]
+    columns = measures_columns(design)
+    missing = [c for c in columns if c not in measures.columns]
     if missing:
         raise UserError(f"measures table lacks column(s) {', '.join(missing)}",
-                        hint=f"expected columns {', '.join(MEASURES_COLUMNS)}")
-    df = measures.loc[:, list(MEASURES_COLUMNS)].copy()
+                        hint=f"expected columns {', '.join(columns)}")
+    df = measures.loc[:, list(columns)].copy()
     df["participant"] = df["participant"].astype(str)
     df["measure"] = df["measure"].astype(str)
     df["roi"] = df["roi"].fillna("").astype(str)
-    df["modality"] = df["modality"].astype(str).str.lower()
-    unknown = sorted(set(df["modality"]) - set(MODALITIES))
-    if unknown:
-        raise UserError(f"unknown modality {', '.join(unknown)} in measures",
-                        hint=f"modalities are {', '.join(MODALITIES)}")
+    for f in design.factors:
+        if f.numeric:
+            try:
+                df[f.name] = df[f.name].astype(float)
+            except (TypeError, ValueError) as err:
+                raise UserError(f"measures {f.name} must be numeric ({err})") from None
+            if df[f.name].isna().any():
+                raise UserError(f"measures table has rows without a {f.name}")
+            continue
+        by_lower = {str(lv).lower(): lv for lv in f.levels}
+        text = df[f.name].astype(str).str.lower()
+        unknown = sorted(set(text) - set(by_lower))
+        if unknown:
+            raise UserError(f"unknown {f.name} {', '.join(unknown)} in measures",
+                            hint=f"{f.name} levels are {', '.join(map(str, f.levels))}")
+        df[f.name] = text.map(by_lower)
     try:
-        df["delay"] = df["delay"].astype(float)
         df["value"] = pd.to_numeric(df["value"], errors="raise").astype(float)
     except (TypeError, ValueError) as err:
-        raise UserError(f"measures delay and value must be numeric ({err})") from None
-    if df["delay"].isna().any():
-        raise UserError("measures table has rows without a delay")
+        raise UserError(f"measures value must be numeric ({err})") from None
     df = df[np.isfinite(df["value"].to_numpy())]
-    keys = ["participant", "modality", "delay", "measure", "roi"]
+    keys = ["participant", *design.names, "measure", "roi"]
     dup = df.duplicated(keys, keep=False)
     if dup.any():
         first = df[dup].iloc[0]
+        cell = ", ".join(f"{f.name} {f.fmt(first[f.name])}" for f in design.factors)
         raise UserError(
             f"{int(dup.sum())} rows share a cell, e.g. participant {first.participant}, "
-            f"{first.modality}, delay {first.delay:g} s, {first.measure} {first.roi}".rstrip(),
+            f"{cell}, {first.measure} {first.roi}".rstrip(),
             hint="aggregate repeated trials to one value per participant and condition first",
         )
     return df.reset_index(drop=True)
+
+
+def levels_present(df: pd.DataFrame, factor) -> list:
+    """The levels of ``factor`` in ``df``: the design's order (numeric levels by value)."""
+    present = set(df[factor.name])
+    if factor.numeric:
+        return sorted(present)
+    return [lv for lv in factor.levels if lv in present]
 
 
 def modalities_present(df: pd.DataFrame) -> list[str]:

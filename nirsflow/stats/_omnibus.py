@@ -25,7 +25,16 @@ logger = logging.getLogger(__name__)
 #: Fewest participants for which a repeated-measures ANOVA is computed.
 MIN_ANOVA_N = 3
 
-__all__ = ["AnovaEffect", "FriedmanResult", "friedman", "rm_anova", "shapiro"]
+__all__ = [
+    "AnovaEffect",
+    "FriedmanResult",
+    "bootstrap_w_ci",
+    "friedman",
+    "kendall_w_batch",
+    "rm_anova",
+    "shapiro",
+    "shapiro_differences",
+]
 
 
 @contextlib.contextmanager
@@ -203,3 +212,89 @@ def shapiro(x) -> tuple[float, float, int]:
         return math.nan, math.nan, int(x.size)
     res = sps.shapiro(x)
     return float(res.statistic), float(res.pvalue), int(x.size)
+
+
+def shapiro_differences(wide) -> list[tuple[int, int, float, float, int]]:
+    """Shapiro–Wilk of the paired differences of every pair of columns.
+
+    The normality a paired t-test or a one-way RM-ANOVA assumes is that of the
+    differences between conditions (equivalently of the ANOVA's residuals),
+    not of each condition's raw values (Field 2013, Discovering Statistics,
+    §9.6.5; Howell 2013, Statistical Methods for Psychology, §13.1).
+
+    Parameters
+    ----------
+    wide : array-like of shape (n, k)
+        One row per participant, one column per condition.
+
+    Returns
+    -------
+    list of (i, j, W, p, n)
+        One per column pair i < j, the test of column i − column j.
+    """
+    x = np.asarray(wide, dtype=float)
+    out = []
+    for i in range(x.shape[1]):
+        for j in range(i + 1, x.shape[1]):
+            w, p, n = shapiro(x[:, i] - x[:, j])
+            out.append((i, j, w, p, n))
+    return out
+
+
+def kendall_w_batch(x: np.ndarray) -> np.ndarray:
+    """Kendall's W (tie-corrected, as :func:`friedman`) of many (n, k) samples at once.
+
+    Parameters
+    ----------
+    x : ndarray of shape (n_samples, n, k)
+
+    Returns
+    -------
+    W : ndarray of shape (n_samples,)
+        Q / (n (k − 1)) with Q the tie-corrected Friedman statistic
+        Q = [12/(n k (k+1)) Σ_j R_j² − 3 n (k+1)] / [1 − Σ(t³ − t)/(n (k³ − k))]
+        (Hollander, Wolfe & Chicken 2014, §7.1); NaN where every row is constant.
+    """
+    x = np.asarray(x, dtype=float)
+    _, n, k = x.shape
+    ranks = sps.rankdata(x, axis=2)
+    rj = ranks.sum(axis=1)
+    q_num = 12.0 / (n * k * (k + 1)) * (rj**2).sum(axis=1) - 3.0 * n * (k + 1)
+    group = (x[:, :, :, None] == x[:, :, None, :]).sum(axis=3).astype(float)
+    ties = (group**2 - 1.0).sum(axis=(1, 2))  # Σ over tie groups of t³ − t
+    denom = 1.0 - ties / (n * (k**3 - k))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = q_num / denom
+    q = np.where(denom > 0, q, np.nan)
+    return q / (n * (k - 1))
+
+
+def bootstrap_w_ci(
+    wide, *, rng: np.random.Generator, n_boot: int = 2000, level: float = 0.95
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval of Kendall's W, resampling participants (rows).
+
+    Parameters
+    ----------
+    wide : array-like of shape (n, k)
+    rng : numpy.random.Generator
+        Seeded generator (same seed → same interval).
+    n_boot : int, default=2000
+    level : float, default=0.95
+
+    Returns
+    -------
+    (low, high) : (float, float)
+        NaN for fewer than 3 rows or no finite replicate.
+    """
+    x = np.asarray(wide, dtype=float)
+    if x.ndim != 2 or x.shape[0] < 3:
+        return math.nan, math.nan
+    idx = rng.integers(0, x.shape[0], size=(n_boot, x.shape[0]))
+    w = kendall_w_batch(x[idx])
+    w = w[np.isfinite(w)]
+    if w.size == 0:
+        return math.nan, math.nan
+    alpha = (1.0 - level) / 2.0
+    lo, hi = np.quantile(w, [alpha, 1.0 - alpha])
+    return float(lo), float(hi)

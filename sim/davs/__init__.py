@@ -20,9 +20,12 @@ from .costs import (
     depth_histogram,
     distance_cost,
     entropy_reward,
+    expected_crossing,
     normalised_entropy,
     occlusion_cost,
+    occlusion_expected_count,
     smoothness_cost,
+    surface_density,
     total_cost,
 )
 from .geometry import (
@@ -51,11 +54,14 @@ __all__ = [
     "fibonacci_sphere",
     "look_at",
     "normalised_entropy",
+    "expected_crossing",
     "occlusion_cost",
+    "occlusion_expected_count",
     "opencv_pose",
     "pose_matrix",
     "rotation_to_quaternion",
     "smoothness_cost",
+    "surface_density",
     "total_cost",
     "view_matrix",
 ]

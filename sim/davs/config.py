@@ -10,6 +10,7 @@ documented in ``docs/davs.md``.
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 from pydantic import Field, field_validator
 
@@ -52,6 +53,15 @@ class DavsConfig(StrictModel):
         (with only 1.0, J_dist is 0 for every candidate).
     world_up : tuple of 3 float, default=(0, 0, 1)
         World up for the look-at orientation (+Z, ROS ENU); normalised.
+    occlusion_normalisation : {"cross_section", "share"}, default="cross_section"
+        How J_occ counts blocked points. ``"share"`` is the paper's ratio to
+        all local points (~0.005 for a wall across the sight line in a
+        20k-point cloud, so α = 1 cannot keep the line clear);
+        ``"cross_section"`` (ours) divides by the points one surface crossing
+        puts in the cylinder, ρ·π·r_cyl², saturating at 1 (docs/davs.md).
+    surface_density : float or None, default=None
+        ρ, cloud points per m² of surface; None estimates it from the local
+        cloud at each step (median k-NN density).
     """
 
     radius: float = Field(1.7, gt=0.0)
@@ -68,6 +78,8 @@ class DavsConfig(StrictModel):
     n_directions: int = Field(64, ge=2)
     radius_factors: tuple[float, ...] = Field((0.8, 1.0, 1.2), min_length=1)
     world_up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    occlusion_normalisation: Literal["cross_section", "share"] = "cross_section"
+    surface_density: float | None = Field(None, gt=0.0)
 
     @field_validator("radius_factors")
     @classmethod

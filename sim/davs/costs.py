@@ -32,6 +32,9 @@ __all__ = [
     "entropy_reward",
     "normalised_entropy",
     "occlusion_cost",
+    "occlusion_expected_count",
+    "surface_density",
+    "expected_crossing",
     "smoothness_cost",
     "total_cost",
 ]
@@ -61,7 +64,47 @@ def _sight_lines(candidates, p_rov) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return p, length, (p - c) / length[:, None]
 
 
-def occlusion_cost(candidates, p_rov, points, *, cylinder_radius: float) -> np.ndarray:
+_DENSITY_SAMPLE = 4096  # points the k-NN density estimate of surface_density builds its tree on
+
+
+def surface_density(points, *, k: int = 8, n_queries: int = 256,
+                    rng: np.random.Generator | None = None) -> float:
+    """Points per m² of surface of a cloud sampled on surfaces (median k-NN estimate).
+
+    For up to ``n_queries`` points (a seeded random subset), the density of
+    its neighbourhood is (k − 1) / (π·r_k²), r_k the distance to its k-th
+    nearest other point (a disc on a locally flat surface; k − 1 makes the
+    k-NN estimate unbiased for uniformly scattered points, Loftsgaarden &
+    Quesenberry 1965); the median over the queries is returned (robust to
+    floaters and edges). 0 for fewer than k + 1 points.
+    """
+    from scipy.spatial import cKDTree
+
+    pts = _array(points, "points", (None, 3))
+    if len(pts) <= k:
+        return 0.0
+    rng = np.random.default_rng(0) if rng is None else rng
+    # a uniform thinning to ≤ _DENSITY_SAMPLE points has density ρ·m/P: estimate on it, scale back
+    thin = pts if len(pts) <= _DENSITY_SAMPLE else pts[rng.choice(len(pts), _DENSITY_SAMPLE,
+                                                                  replace=False)]  # fmt: skip
+    queries = thin[:n_queries]  # thin is already a random order when thinned
+    if len(thin) == len(pts) and len(pts) > n_queries:
+        queries = pts[rng.choice(len(pts), n_queries, replace=False)]
+    dist, _ = cKDTree(thin).query(queries, k=k + 1)
+    r_k = dist[:, -1]
+    r_k = r_k[r_k > 0]
+    if not len(r_k):
+        return 0.0
+    return float(np.median((k - 1) / (np.pi * r_k**2))) * len(pts) / len(thin)
+
+
+def expected_crossing(density: float, cylinder_radius: float) -> float:
+    """ρ·π·r_cyl²: points a surface crossing the sight-line cylinder puts inside it."""
+    return float(density) * np.pi * float(cylinder_radius) ** 2
+
+
+def occlusion_cost(candidates, p_rov, points, *, cylinder_radius: float,
+                   expected_count: float | None = None) -> np.ndarray:
     """J_occ: share of the cloud's points inside each candidate's sight-line cylinder.
 
     A point p occludes candidate c when, with d = (p_rov − c)/|p_rov − c|,
@@ -80,6 +123,12 @@ def occlusion_cost(candidates, p_rov, points, *, cylinder_radius: float) -> np.n
         Point cloud, m.
     cylinder_radius : float
         r_cyl, m.
+    expected_count : float, optional
+        With it, J_occ = min(1, n_occluding / expected_count) instead of the
+        paper's share: blocked points per surface crossing of the cylinder
+        (:func:`expected_crossing`), so one wall across the sight line costs
+        1 whatever the size of the local cloud, and a lone floater costs
+        1/expected_count (see docs/davs.md). Must be > 0.
 
     Returns
     -------
@@ -88,13 +137,16 @@ def occlusion_cost(candidates, p_rov, points, *, cylinder_radius: float) -> np.n
     """
     p, length, d = _sight_lines(candidates, p_rov)
     q = _array(points, "points", (None, 3)) - p
-    return _occlusion(length, d, q, np.einsum("ij,ij->i", q, q), cylinder_radius)
+    return _occlusion(length, d, q, np.einsum("ij,ij->i", q, q), cylinder_radius,
+                      expected_count)  # fmt: skip
 
 
-def _occlusion(length, d, q, q2, cylinder_radius) -> np.ndarray:
+def _occlusion(length, d, q, q2, cylinder_radius, expected_count=None) -> np.ndarray:
     """:func:`occlusion_cost` from the sight lines (L, d) and q = p − p_rov, |q|²."""
     n_total = len(q)
     out = np.zeros(len(d))
+    if expected_count is not None and not expected_count > 0:
+        raise ValueError(f"expected_count must be > 0, got {expected_count}")
     if n_total == 0:
         return out
     r2 = float(cylinder_radius) ** 2
@@ -108,6 +160,8 @@ def _occlusion(length, d, q, q2, cylinder_radius) -> np.ndarray:
     else:
         starts = range(0, len(q), _BLOCK_POINTS)
     out += _cylinder_counts_numpy(d, neg_len, q, q2, starts)
+    if expected_count is not None:
+        return np.minimum(out / float(expected_count), 1.0)
     return out / n_total
 
 
@@ -285,6 +339,22 @@ class CandidateCosts:
     total: np.ndarray
 
 
+def occlusion_expected_count(points, config: DavsConfig) -> float | None:
+    """The ``expected_count`` of :func:`occlusion_cost` that ``config`` asks for (None: share).
+
+    ``"cross_section"`` uses ρ·π·r_cyl² with ρ = ``config.surface_density``
+    or, when that is None, :func:`surface_density` of the local cloud; a
+    cloud too small to estimate ρ from falls back to 1 point (any blocked
+    point blocks).
+    """
+    if config.occlusion_normalisation == "share":
+        return None
+    rho = config.surface_density
+    if rho is None:
+        rho = surface_density(points)
+    return max(expected_crossing(rho, config.cylinder_radius), 1.0)
+
+
 def candidate_costs(candidates, p_rov, points, previous, config: DavsConfig) -> CandidateCosts:
     """All four terms and J for every candidate, with the weights of ``config``.
 
@@ -306,7 +376,7 @@ def candidate_costs(candidates, p_rov, points, previous, config: DavsConfig) -> 
     p, length, d = _sight_lines(candidates, p_rov)
     q = _array(points, "points", (None, 3)) - p
     q2 = np.einsum("ij,ij->i", q, q)
-    occ = _occlusion(length, d, q, q2, config.cylinder_radius)
+    occ = _occlusion(length, d, q, q2, config.cylinder_radius, occlusion_expected_count(points, config))
     ent = normalised_entropy(_histogram(length, d, q, q2, config.cone_half_angle_deg,
                                         config.depth_bins, config.depth_max))
     smooth = smoothness_cost(candidates, previous, radius=config.radius)

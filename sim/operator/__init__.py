@@ -14,11 +14,17 @@ from .control import FirstOrderLag, MoveAndWait, crossover_frequency, risk_limit
 from .noise import OUProcess
 from .perception import (
     MARGIN_AXES,
+    Look,
+    MapFrame,
+    MapRenderView,
+    OnboardCameraView,
     Telemetry,
+    View,
     clearance_from_intensity,
     margins_from_hits,
     quat_to_matrix,
     view_rays,
+    visibility_range_m,
     yaw_of,
 )
 from .stick import StickMap, learn_stick_map
@@ -30,9 +36,13 @@ __all__ = [
     "Centerline",
     "FirstOrderLag",
     "HapticLaw",
+    "Look",
+    "MapFrame",
+    "MapRenderView",
     "Modality",
     "MoveAndWait",
     "OUProcess",
+    "OnboardCameraView",
     "OperatorConfig",
     "OperatorTraits",
     "PerceptionConfig",
@@ -42,6 +52,7 @@ __all__ = [
     "StickMap",
     "SyntheticOperator",
     "Telemetry",
+    "View",
     "clearance_from_intensity",
     "crossover_frequency",
     "learn_stick_map",
@@ -49,5 +60,6 @@ __all__ = [
     "quat_to_matrix",
     "risk_limited_speed",
     "view_rays",
+    "visibility_range_m",
     "yaw_of",
 ]

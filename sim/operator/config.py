@@ -109,6 +109,25 @@ class PopulationConfig(StrictModel):
         Tactile / visual reaction time (< 1: tactile cues are answered faster).
     caution_sd : float
         Spread of caution (mean 1): scales the margin kept from walls.
+    practice_gain, practice_rate, practice_rate_sd : float
+        Practice curve across the session's trials, the exponential law of
+        practice (Heathcote, Brown & Mewhort 2000, Psychon Bull Rev 7:185):
+        slowness on trial N is 1 + B·exp(−α(N − 1)); α is log-normal across
+        people.
+    fatigue_per_trial, fatigue_sd : float
+        Skill lost per trial of time on task (per-person slope).
+    trial_sd : float
+        Trial-to-trial log-SD of skill and reaction time.
+    lapse_rate, lapse_rt_factor : float
+        Share of trials with an attention lapse, and its reaction-time factor.
+    carry_over : float
+        Caution raised per second of the previous trial's delay (asymmetric
+        transfer between conditions).
+    delay_sensitivity_sd, tactile_gain_sd, rotation_skill_sd, risk_compensation_sd : float
+        Spreads of the per-person random slopes: how much of the loop delay the
+        person extrapolates (delay), how strongly they answer a vibrotactile
+        cue, how well they rotate the DAVS view into the vehicle's frame, and
+        how much margin they give up when a cue is felt.
     """
 
     skill_sd: float = Field(0.15, ge=0.0)
@@ -116,6 +135,20 @@ class PopulationConfig(StrictModel):
     reaction_time_sd: float = Field(0.20, ge=0.0)
     haptic_rt_ratio: float = Field(0.7, gt=0.0)
     caution_sd: float = Field(0.25, ge=0.0)
+    # --- within-person variation (sim.operator.traits.PersonTraits; docs/parameter-register.md)
+    practice_gain: float = Field(0.15, ge=0.0)  # B/A of T(N) = A + B·exp(−α(N − 1)), trial 1
+    practice_rate: float = Field(0.35, gt=0.0)  # α per trial, population median
+    practice_rate_sd: float = Field(0.4, ge=0.0)  # log-SD of α across people
+    fatigue_per_trial: float = Field(0.005, ge=0.0)  # skill lost per trial (time on task)
+    fatigue_sd: float = Field(0.005, ge=0.0)
+    trial_sd: float = Field(0.05, ge=0.0)  # trial-to-trial log-SD of skill and RT
+    lapse_rate: float = Field(0.05, ge=0.0, le=1.0)  # share of trials with an attention lapse
+    lapse_rt_factor: float = Field(1.5, ge=1.0)  # RT multiplier in a lapse trial
+    carry_over: float = Field(0.1, ge=0.0)  # caution raised per second of the previous delay
+    delay_sensitivity_sd: float = Field(0.3, ge=0.0)  # spread of the delay slope (prediction)
+    tactile_gain_sd: float = Field(0.3, ge=0.0)  # spread of the response to a cue
+    rotation_skill_sd: float = Field(0.3, ge=0.0)  # spread of mental-rotation ability
+    risk_compensation_sd: float = Field(0.2, ge=0.0)  # spread of margin given up to a felt cue
 
 
 class OperatorConfig(StrictModel):
@@ -182,7 +215,14 @@ class OperatorConfig(StrictModel):
         at the highest crossover frequency, m/s (scaled by ωc/ωc,max).
     prediction : float
         Share of the loop delay the operator extrapolates the delayed state
-        over (skill 1), 0–1.
+        over (skill 1, prediction gain 1), 0–1.
+    rotation_error_gain : float
+        Growth of the judgement errors (position, heading, margins) with the
+        angle between the watched view's heading and the vehicle's: errors ×
+        (1 + gain·|Δψ|/π ÷ rotation skill). Mental rotation cost grows
+        linearly with the angle (Shepard & Metzler 1971); a view fixed to the
+        vehicle (onboard camera) has Δψ = 0. 0.5 per 180° as the workload's
+        ``rotation_weight`` (size: no source).
     move_and_wait_delay_s : float
         Transmission round trip (control + telemetry delay, without the
         reaction time, which the 0 s condition has too) from which the
@@ -235,6 +275,7 @@ class OperatorConfig(StrictModel):
     align_speed_m_s: float = Field(0.4, ge=0.0)
     haptic_gain: float = Field(1.5, ge=0.0)
     prediction: float = Field(0.5, ge=0.0, le=1.0)
+    rotation_error_gain: float = Field(0.5, ge=0.0)
     move_and_wait_delay_s: float = Field(0.75, gt=0.0)
     move_and_wait_margin_m: float = Field(0.2, ge=0.0)
     settle_s: float = Field(0.3, ge=0.0)

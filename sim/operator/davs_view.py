@@ -4,8 +4,9 @@ The operator station runs DAVS at 10 Hz on the telemetry it has (the
 delayed pose): it takes the local point cloud around the ROV from the map
 and lets :class:`sim.davs.DavsOptimizer` choose the camera (candidates on a
 sphere of R = 1.7 m, J = α·J_occ − β·J_ent + γ·J_smooth + δ·J_dist, EMA,
-look-at). The operator then watches the scene from that camera
-(:meth:`sim.operator.synthetic.SyntheticOperator.see_viewpoint`).
+look-at). The exocentric station (:mod:`sim.stations.exocentric`) then
+renders its map at that pose for the operator
+(:meth:`sim.operator.synthetic.SyntheticOperator.see_frame`).
 
 The map. In the paper the cloud is the active MonoGS map: the Gaussians the
 ROV's camera has reconstructed (III-C; "DAVS reconstructs the visual scene
@@ -35,8 +36,13 @@ the cylinder crosses holds ~4.5 points on average. Where more than
 ones in the map's stored (random) order are kept: a deterministic uniform
 subsample, so a frame never costs much more than ~2 ms.
 
-The occlusion weight of the trial's camera is α = 100, not the paper's 1:
-see :data:`OCCLUSION_WEIGHT`.
+The trial's camera uses the paper's weights (α = 1, β = 0.3, γ = 0.8,
+δ = 0.5): J_occ counts the blocked points per expected point in the
+sight-line cylinder's cross-section, saturating at 1
+(``DavsConfig.occlusion_normalisation = "cross_section"``, :mod:`sim.davs`),
+so a wall across the line of sight costs α·1 and the paper's α keeps the
+line clear (earlier versions, with J_occ as a share of the whole local
+cloud, needed α = 100).
 """
 
 from __future__ import annotations
@@ -59,7 +65,7 @@ from ..world import kernels as world_kernels
 from ..world.primitives import PrimitiveArrays, ray_hits
 from .centerline import Centerline
 
-__all__ = ["OCCLUSION_WEIGHT", "DavsCamera", "ExoCameraConfig", "MapCloud", "map_cloud_for", "sample_map_points"]
+__all__ = ["DavsCamera", "ExoCameraConfig", "MapCloud", "map_cloud_for", "sample_map_points"]
 
 logger = logging.getLogger(__name__)
 
@@ -74,32 +80,15 @@ _SIGHT_CHUNK = 2048  # rays per call of the compiled sight test
 _CACHE_SIZE = 2  # map clouds kept per process (trials of a study share their facility)
 
 
-OCCLUSION_WEIGHT = 100.0
-"""α of the trial's DAVS camera: the paper's α = 1 scaled to J_occ as a share of the local cloud.
-
-J_occ counts the points in the sight-line cylinder (r_cyl = 0.3 m) over the
-*total* points of the cloud. In our map that total is every point within
-3.4 m of the ROV (~70 m² of surface), so a wall across the line of sight
-(≥ π·r_cyl² ≈ 0.28 m² of it inside the cylinder) makes J_occ ≈ 0.004:
-with α = 1 that costs less than one step of the candidate lattice
-(γ·J_smooth ≈ 0.15) or the entropy reward's spread (β = 0.3), and DAVS
-looks through walls (on the "small" facility the camera's sight line to the
-ROV was blocked in 52 % of the frames and the camera inside a solid in 25 %).
-α = 100 makes a blocked sight line cost ≈ 0.4, more than those two together
-(blocked in 0 % of the frames, 45 candidate changes in 550 frames); the
-paper does not state how large its "total points" is.
-"""
-
-
 class ExoCameraConfig(StrictModel):
     """The exocentric camera: DAVS and the map cloud it reads.
 
     Attributes
     ----------
-    davs : DavsConfig, default=DavsConfig(alpha=100)
-        The optimiser: the paper's values (III-B) but for the occlusion
-        weight α, scaled to our J_occ normalisation (:data:`OCCLUSION_WEIGHT`);
-        ``local_radius`` sets the local cloud.
+    davs : DavsConfig, default=DavsConfig()
+        The optimiser with the paper's values (III-B) and J_occ per
+        cross-section of the sight-line cylinder; ``local_radius`` sets the
+        local cloud.
     density_per_m2 : float, default=16.0
         Map points per m² of facility surface (a spacing of ~0.2 m); see the
         module docstring for the cost per step it gives.
@@ -109,12 +98,40 @@ class ExoCameraConfig(StrictModel):
     route_reach_m : float, default=2.0
         The map keeps surfaces within ``davs.local_radius`` + this of the
         route centerline (the ROV stays within this of its route), m.
+    hfov_deg : float, default=90.0
+        Horizontal field of view of the rendered exocentric view, degrees
+        (stated: the paper gives none; 90° frames the ROV at R = 1.7 m with
+        ~1.7 m of its surroundings on each side).
+    perception_size : (int, int), default=(64, 48)
+        Width, height of the alpha/depth render the synthetic operator's
+        perception reads, px (~5 cm per pixel at the ROV).
+    screen_size : (int, int), default=(320, 240)
+        Width, height of the screen frame ``--render`` logs, px.
+    alpha_threshold : float, default=0.5
+        A pixel whose accumulated alpha reaches this shows a surface.
+    render_radius_m : float, default=4.5
+        Gaussians within this of the ROV are rendered (the camera sits
+        R = 1.7 m from it and the margins that matter are within ~2 m), m.
+    map_density_per_m2 : float, default=64.0
+        Gaussians per m² of the stand-in map the exocentric station renders
+        (:class:`sim.stations.maps.CloudMap`; a spacing of ~0.125 m, σ =
+        0.6 × spacing). Splats render at their centre's depth, so a large
+        Gaussian seen at a grazing angle pulls the depth towards the camera:
+        on a floor seen at 22° σ = 0.25 m gives depths ~0.8 × the truth,
+        σ = 0.075 m ~0.95 ×. DAVS scores on a uniform subsample of it at
+        ``density_per_m2``.
     """
 
-    davs: DavsConfig = Field(default_factory=lambda: DavsConfig(alpha=OCCLUSION_WEIGHT))
+    davs: DavsConfig = Field(default_factory=DavsConfig)
     density_per_m2: float = Field(16.0, gt=0.0)
     max_local_points: int | None = Field(2500, ge=1)
     route_reach_m: float = Field(2.0, ge=0.0)
+    hfov_deg: float = Field(90.0, gt=0.0, lt=170.0)
+    perception_size: tuple[int, int] = (64, 48)
+    screen_size: tuple[int, int] = (320, 240)
+    alpha_threshold: float = Field(0.5, gt=0.0, le=1.0)
+    render_radius_m: float = Field(4.5, gt=0.0)
+    map_density_per_m2: float = Field(64.0, gt=0.0)
 
 
 def _route_points(centerline: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -126,8 +143,9 @@ def _route_points(centerline: np.ndarray, step_m: float) -> tuple[np.ndarray, np
 
 
 def sample_map_points(
-    facility, *, density_per_m2: float, reach_m: float, rng: np.random.Generator
-) -> np.ndarray:
+    facility, *, density_per_m2: float, reach_m: float, rng: np.random.Generator,
+    return_normals: bool = False,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Points a camera flying the route could have mapped, sampled on the facility surface.
 
     1. ``round(density_per_m2 · area)`` points area-uniformly on the
@@ -152,11 +170,14 @@ def sample_map_points(
         Distance from the centerline within which surfaces are kept, m.
     rng : numpy.random.Generator
         Draws the samples and the order.
+    return_normals : bool, default=False
+        Also return each point's face normal (unit, pointing into the water).
 
     Returns
     -------
     ndarray of shape (P, 3)
-        Points on the facility surface, world frame, m, in random order.
+        Points on the facility surface, world frame, m, in random order
+        (and their normals (P, 3) with ``return_normals``).
     """
     mesh = facility.mesh
     count = int(round(density_per_m2 * float(mesh.area)))
@@ -179,14 +200,15 @@ def sample_map_points(
             break
         j = np.clip(nearest[todo] + int(round(shift_m / _ROUTE_STEP_M)), 0, len(route_s) - 1)
         seen[todo] = sight(route_pts[j], off[todo], group=nearest[todo] // _GROUP_STEPS)
-    pts, off = pts[seen], off[seen]
+    pts, off, normals = pts[seen], off[seen], normals[seen]
     wet = np.asarray(facility.distance(off), dtype=float) >= _WATER_MIN_M
-    pts = pts[wet]
+    pts, normals = pts[wet], normals[wet]
     logger.debug(
         "map cloud: %d of %d samples kept (%.1f m² of mesh, %g per m²)",
         len(pts), count, mesh.area, density_per_m2,
     )
-    return pts[rng.permutation(len(pts))]
+    order = rng.permutation(len(pts))
+    return (pts[order], normals[order]) if return_normals else pts[order]
 
 
 class _SightTest:
@@ -246,12 +268,15 @@ class MapCloud:
     points : array-like of shape (P, 3)
         World frame, m. Their order is kept; :meth:`around` keeps the
         lowest indices when it subsamples.
+    normals : array-like of shape (P, 3), optional
+        The surface's unit normal at each point (into the water).
     """
 
-    def __init__(self, points) -> None:
+    def __init__(self, points, normals=None) -> None:
         pts = np.array(points, dtype=float).reshape(-1, 3)
         pts.setflags(write=False)
         self.points = pts
+        self.normals = None if normals is None else np.array(normals, dtype=float).reshape(-1, 3)
         self._tree = cKDTree(pts) if len(pts) else None
 
     def __len__(self) -> int:
@@ -264,7 +289,9 @@ class MapCloud:
         local = cfg.davs.local_radius
         reach = math.inf if local is None else local + cfg.route_reach_m
         rng = np.random.default_rng(np.random.SeedSequence([int(facility.seed), _MAP_STREAM]))
-        return cls(sample_map_points(facility, density_per_m2=cfg.density_per_m2, reach_m=reach, rng=rng))
+        pts, normals = sample_map_points(facility, density_per_m2=cfg.density_per_m2, reach_m=reach, rng=rng,
+                                         return_normals=True)
+        return cls(pts, normals)
 
     def around(self, centre, radius: float | None, *, max_points: int | None = None) -> np.ndarray:
         """The points within ``radius`` of ``centre`` (distance ≤ radius), in stored order.

@@ -1,36 +1,40 @@
-"""What the operator perceives, one model per modality (DESIGN.md, "Synthetic participants").
+"""What the operator perceives: the views the stations show (DESIGN.md, "Synthetic participants").
 
 Everything here works on telemetry *as the operator receives it* — late by
-the telemetry link and by the operator's reaction time. The facility is
-static, so the camera image of a delayed pose is the facility seen from that
-pose: perception ray-casts the facility (``Facility.raycast``) from the pose
-the telemetry carries.
+the telemetry link and by the operator's reaction time — and on what the
+operator's station shows (:mod:`sim.stations`):
 
-- **egocentric**: the onboard camera. Rays fill its field of view (default
-  80° × 60°, a BlueROV2 low-light camera) from the camera at the vehicle's
-  nose; whatever lies outside the field of view or behind the first surface a
-  ray meets is not seen. The route ahead is seen only up to the farthest
-  preview point a ray reaches unobstructed.
-- **haptic**: the egocentric view, plus the actuator intensities, inverted
+- **onboard camera** (:class:`OnboardCameraView`; egocentric and haptic
+  stations): the facility is static, so the camera image of a delayed pose is
+  the facility seen from that pose: rays over the camera's field of view
+  (default 80° × 60°, a BlueROV2 low-light camera) from the vehicle's nose,
+  out to the water's visibility range (:func:`visibility_range_m`);
+  whatever lies outside the field of view, beyond that range or behind the
+  first surface a ray meets is not seen. The route ahead is seen only up to
+  the farthest preview point a ray reaches unobstructed.
+- **haptic**: the onboard view, plus the actuator intensities, inverted
   through the (trained) intensity law into a clearance per sector
   (:func:`clearance_from_intensity`).
-- **exocentric**: the DAVS view (paper III-B; :mod:`sim.operator.davs_view`):
-  a third-person camera at c_final looking at the vehicle. Margins are judged
-  from rays all around the vehicle's centre, with the exocentric (lower)
-  judgement noise where the camera sees the surface that sets a margin and
-  with the egocentric noise where it does not (:func:`camera_sees`,
-  :func:`hidden_margin_axes`); the route ahead is seen only where it is in
-  the camera's view cone and the camera's sight line reaches it.
+- **DAVS view** (:class:`MapRenderView`; exocentric station): a
+  low-resolution render of the map at the DAVS pose (paper III-B, III-C):
+  margins from the map points the render shows, the route ahead where the
+  render's depth does not hide it. The true geometry is not read.
 
-Judged distances are the true ones scaled by ``distance_scale`` (~0.74 in
-video and VR, Renner et al. 2013, ACM CSUR 46:23) and multiplied by
-exp(ε), ε an Ornstein–Uhlenbeck error (SUMO ``MSDriverState``).
+Margins come from surface points around the vehicle's box
+(:func:`margins_from_hits`). Judged distances are the true ones scaled by
+``distance_scale`` (~0.74 in video and VR, Renner et al. 2013, ACM CSUR
+46:23) and multiplied by exp(ε), ε an Ornstein–Uhlenbeck error (SUMO
+``MSDriverState``). :func:`camera_sees` and :func:`hidden_margin_axes` (a
+view cone and sight lines against the true solids) are kept for analyses
+of what a camera pose could see; perception no longer uses them.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -38,7 +42,12 @@ from .config import PerceptionConfig
 
 __all__ = [
     "MARGIN_AXES",
+    "Look",
+    "MapFrame",
+    "MapRenderView",
+    "OnboardCameraView",
     "Telemetry",
+    "View",
     "camera_sees",
     "clearance_from_intensity",
     "hidden_margin_axes",
@@ -314,3 +323,216 @@ def hidden_margin_axes(hits_body: np.ndarray, seen: np.ndarray, half_extents: np
             continue
         out[k] = max(float(gap[mask].min()), 0.0) < max(float(gap[mask_seen].min()), 0.0)
     return out
+
+
+# --- the views an operator watches (one per station; sim.stations) --------------------
+
+# OpenCV optical axes (right, down, forward) in a ROS body frame (x forward, y left, z up):
+# the columns of R_body→optical (paper III-C: the map renders in OpenCV, the pose is ROS)
+_ROS_TO_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+_FRAMES_KEPT = 64  # map frames remembered (6.4 s at 10 Hz)
+_DEPTH_TOL_M = 0.10  # a route point this much behind the rendered surface still counts as seen
+
+
+@dataclass(frozen=True)
+class Look:
+    """What one look at a view gives the operator.
+
+    Attributes
+    ----------
+    margins : ndarray of shape (8,)
+        True free margins (order :data:`MARGIN_AXES`) from the surfaces the
+        view shows, m (inf: none shown that way); judgement errors come later.
+    visible : ndarray of shape (P,), bool
+        Which of the preview points asked about are seen.
+    seen_axes : ndarray of shape (8,), bool
+        Whether the surface setting each margin is in view (a tight place
+        that is in view, with the route beyond it, is previewed).
+    view_yaw_rad : float or None
+        Heading of the view in the world (the DAVS camera's forward axis,
+        or the top of its image when it looks down), rad; None for a view
+        fixed to the vehicle (the onboard camera), which needs no rotation
+        into the vehicle's frame.
+    """
+
+    margins: np.ndarray
+    visible: np.ndarray
+    seen_axes: np.ndarray
+    view_yaw_rad: float | None = None
+
+
+class View(Protocol):
+    """A view the operator watches: the onboard camera or the DAVS camera's map render."""
+
+    def look(self, tel: Telemetry, preview_points: np.ndarray) -> Look:
+        """Look at the view showing telemetry ``tel``; ``preview_points`` (P, 3) are route points ahead."""
+        ...
+
+
+class OnboardCameraView:
+    """The ROV camera's view (egocentric and haptic stations).
+
+    The facility is static, so the camera's picture of a delayed pose is the
+    facility seen from that pose: rays fill the camera's field of view
+    (``PerceptionConfig.hfov_deg`` × ``vfov_deg``, a grid of ``rays_h`` ×
+    ``rays_v``) from the camera at the vehicle's nose, out to the farthest
+    distance the water lets the camera show (``range_m``: the turbidity's
+    visibility range, :func:`visibility_range_m`). What lies outside the
+    field of view, beyond that range, or behind the first surface a ray meets
+    is not seen; a route point ahead is seen when a ray to it reaches it.
+
+    Parameters
+    ----------
+    raycaster : object with ``raycast(origins, directions, max_dist)``
+        The facility.
+    config : PerceptionConfig
+    camera_offset : array-like of shape (3,)
+        Camera position in the body frame, m.
+    half_extents : array-like of shape (3,)
+        Half length, width, height of the vehicle's box, m.
+    range_m : float
+        Farthest distance the picture shows, m.
+    """
+
+    def __init__(self, raycaster, config, *, camera_offset, half_extents, range_m: float) -> None:
+        self.raycaster = raycaster
+        self.cfg = config
+        self.cam = np.asarray(camera_offset, dtype=float).reshape(3)
+        self.half = np.asarray(half_extents, dtype=float).reshape(3)
+        self.range_m = float(range_m)
+        self.rays_body = view_rays(config)
+        half_fov = config.hfov_deg / 2
+        # front margins are set ahead (azimuth 0), side margins beside (azimuth 90°)
+        self._seen_axes = np.array([True, half_fov >= 180.0, half_fov >= 90.0, half_fov >= 90.0,
+                                    False, False, True, True])
+
+    def look(self, tel: Telemetry, preview_points: np.ndarray) -> Look:
+        R = quat_to_matrix(tel.orientation)
+        cam_w = tel.position + R @ self.cam
+        dirs_body = self.rays_body
+        n_rays = len(dirs_body)
+        prev_pts = np.asarray(preview_points, dtype=float).reshape(-1, 3)
+        to_prev = prev_pts - cam_w
+        prev_dist = np.linalg.norm(to_prev, axis=1)
+        prev_dirs = to_prev / np.maximum(prev_dist, 1e-9)[:, None]
+        origins = np.broadcast_to(cam_w, (n_rays + len(prev_pts), 3))
+        dirs = np.vstack([dirs_body @ R.T, prev_dirs])
+        dist = np.asarray(self.raycaster.raycast(origins, dirs, self.range_m), dtype=float)
+        ray_d = dist[:n_rays]
+        ray_d = np.where(ray_d <= self.range_m, ray_d, np.nan)
+        margins = margins_from_hits(self.cam + ray_d[:, None] * dirs_body, self.half)
+        if self.cfg.occluded:
+            prev_body = prev_dirs @ R  # world → body
+            az = np.degrees(np.arctan2(prev_body[:, 1], prev_body[:, 0]))
+            el = np.degrees(np.arcsin(np.clip(prev_body[:, 2], -1, 1)))
+            visible = ((np.abs(az) <= self.cfg.hfov_deg / 2) & (np.abs(el) <= self.cfg.vfov_deg / 2)
+                       & (prev_dist <= self.range_m) & (dist[n_rays:] >= prev_dist - 0.05))
+        else:
+            visible = np.ones(len(prev_pts), dtype=bool)
+        return Look(margins, visible, self._seen_axes)
+
+
+def visibility_range_m(attenuation_per_m: float, *, contrast_threshold: float = 0.02,
+                       max_m: float = 6.0) -> float:
+    """How far a camera sees through water: Koschmieder's law, V = −ln(C_t)/β (at most ``max_m``).
+
+    An object's apparent contrast falls as e^{−βd} (the attenuation the ROV
+    camera applies, I = J·e^{−βd} + B∞·(1 − e^{−βd})); it is lost against the
+    backscatter at the threshold contrast C_t (0.02: Koschmieder 1924, the
+    meteorological visibility, V = 3.912/β). Clear water (β → 0) is limited
+    by ``max_m``, the range the operator's model looks out to.
+    """
+    beta = float(attenuation_per_m)
+    if beta <= 0.0:
+        return float(max_m)
+    return float(min(-math.log(contrast_threshold) / beta, max_m))
+
+
+@dataclass(frozen=True)
+class MapFrame:
+    """One exocentric frame as perception reads it: a low-resolution render of the map.
+
+    Attributes
+    ----------
+    t_ns : int
+        Time of the telemetry the frame was computed from, ns.
+    eye : ndarray of shape (3,)
+        Camera position c_final, world, m.
+    rotation : ndarray of shape (3, 3)
+        R_wv: columns the camera's forward, left, up axes in the world (ROS body).
+    depth : ndarray of shape (H, W)
+        Depth of the map's surface along the optical axis (the render's
+        depth / alpha), m; inf where the alpha is below the threshold
+        (water, a hole in the map).
+    fx, fy, cx, cy : float
+        Pinhole intrinsics of the render, px.
+    points : ndarray of shape (n, 3)
+        The map's surface points the frame shows: the means of the
+        Gaussians in its image that the depth buffer does not hide
+        (:meth:`sim.stations.exocentric.MapRenderer.perception_frame`), m.
+    """
+
+    t_ns: int
+    eye: np.ndarray
+    rotation: np.ndarray
+    depth: np.ndarray
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    points: np.ndarray
+
+
+class MapRenderView:
+    """The DAVS camera's view (exocentric station): what a render of the map shows.
+
+    Each DAVS update renders the map at the DAVS pose (ROS body → OpenCV
+    camera, paper III-C) into alpha and depth buffers at a low resolution
+    (:class:`sim.stations.exocentric.MapRenderer`) and hands the frame here
+    (:meth:`show`). A look judges the telemetry of time t from the latest
+    frame computed from telemetry no newer than t: the margins around the
+    vehicle's box are those of the map points the frame shows
+    (:attr:`MapFrame.points`, :func:`margins_from_hits` in the body frame
+    of the telemetry's pose); a route point ahead is seen when it projects
+    into the image no deeper than the surface there (+10 cm). Nothing reads the true geometry: a hole in
+    the map is open water, a floater a wall, and a surface the map holds but
+    the camera does not frame is not seen. Before the first frame nothing is.
+
+    Parameters
+    ----------
+    half_extents : array-like of shape (3,)
+        Half length, width, height of the vehicle's box, m.
+    """
+
+    def __init__(self, half_extents) -> None:
+        self.half = np.asarray(half_extents, dtype=float).reshape(3)
+        self._frames: deque[MapFrame] = deque(maxlen=_FRAMES_KEPT)
+
+    def show(self, frame: MapFrame) -> None:
+        """Receive one frame of the DAVS camera."""
+        self._frames.append(frame)
+
+    def look(self, tel: Telemetry, preview_points: np.ndarray) -> Look:
+        prev_pts = np.asarray(preview_points, dtype=float).reshape(-1, 3)
+        frame = next((f for f in reversed(self._frames) if f.t_ns <= tel.t_ns), None)
+        if frame is None:
+            return Look(np.full(8, np.inf), np.zeros(len(prev_pts), dtype=bool), np.zeros(8, dtype=bool))
+        pts = frame.points
+        R = quat_to_matrix(tel.orientation)
+        margins = margins_from_hits((pts - tel.position) @ R, self.half)
+        # the route ahead: in the image, not behind the rendered surface
+        r_world_optical = frame.rotation @ _ROS_TO_OPTICAL
+        cam = (prev_pts - frame.eye) @ r_world_optical  # world → optical
+        z = cam[:, 2]
+        h, w = frame.depth.shape
+        front = z > 1e-6
+        u = np.rint(np.where(front, frame.fx * cam[:, 0] / np.where(front, z, 1.0) + frame.cx, -1)).astype(int)
+        v = np.rint(np.where(front, frame.fy * cam[:, 1] / np.where(front, z, 1.0) + frame.cy, -1)).astype(int)
+        inside = front & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        visible = np.zeros(len(prev_pts), dtype=bool)
+        visible[inside] = z[inside] <= frame.depth[v[inside], u[inside]] + _DEPTH_TOL_M
+        # the view's heading: its forward axis, plus its up axis (the top of the image) for a
+        # camera that looks down; both lie along the heading for a camera pitched 0–90° down
+        r = frame.rotation
+        view_yaw = math.atan2(r[1, 0] + r[1, 2], r[0, 0] + r[0, 2])
+        return Look(margins, visible, np.isfinite(margins), view_yaw)

@@ -6,16 +6,27 @@ One update per operator tick (``OperatorConfig.rate_hz``):
    telemetry link) enters a reaction-time delay line (visual RT); actuator
    intensities enter their own, shorter one (tactile RT).
 2. *Perception* (:mod:`sim.operator.perception`): margins around the vehicle
-   from rays cast in the modality's view, the farthest visible point of the
-   route ahead, judged with scaling and Ornstein–Uhlenbeck errors; haptic
-   adds the clearance per actuator.
+   and the farthest visible point of the route ahead, from what the view the
+   station gives shows (:class:`~sim.operator.perception.OnboardCameraView`:
+   the ROV camera's field of view and visibility range;
+   :class:`~sim.operator.perception.MapRenderView`: a render of the map at
+   the DAVS pose), judged with scaling and Ornstein–Uhlenbeck errors; the
+   haptic suit adds the clearance per actuator.
 3. *Prediction.* The delayed pose is extrapolated over a share of the loop
-   latency (more for skilled operators).
+   latency (``prediction`` × skill × the person's ``prediction_gain``: the
+   person's delay slope; anticipation, Hess 1981). A view whose heading
+   differs from the vehicle's (the DAVS camera) must be rotated into the
+   vehicle's frame: judgement errors grow with the angle, divided by the
+   person's ``rotation_skill`` (Shepard & Metzler 1971; Kozhevnikov &
+   Hegarty 2001).
 4. *Control* (:mod:`sim.operator.control`): heading towards the preview
    point and back onto the route with the crossover gain ωc = (π/2 − PM)/τ;
    push away from walls judged closer than the wanted margin (and from
-   actuators that buzz); yaw-rate feedback on the seen yaw rate; speed from perceived risk (v·τ ≤ visible margin,
-   slower in turns and where the route ahead is hidden); move-and-wait in
+   actuators that buzz: the felt intensity × the person's ``tactile_gain``);
+   while a cue is felt, the margins kept give up the person's
+   ``risk_compensation`` share (risk homeostasis, Wilde 1982); yaw-rate
+   feedback on the seen yaw rate; speed from perceived risk (v·τ ≤ visible
+   margin, slower in turns and where the route ahead is hidden); move-and-wait in
    tight places under large delay, unless the tight surface and the route
    beyond it are in view (previewed); neuromuscular lag and signal-dependent
    motor noise.
@@ -29,11 +40,12 @@ the closed loop with the vehicle.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Protocol
 
 import numpy as np
+
+from nirsflow.vocabulary import MODALITIES, Modality
 
 from ..link import DelayLine
 from .centerline import Centerline
@@ -41,13 +53,12 @@ from .config import OperatorConfig
 from .control import FirstOrderLag, MoveAndWait, crossover_frequency, risk_limited_speed
 from .noise import OUProcess
 from .perception import (
+    MapFrame,
+    MapRenderView,
+    OnboardCameraView,
     Telemetry,
-    camera_sees,
+    View,
     clearance_from_intensity,
-    hidden_margin_axes,
-    margins_from_hits,
-    quat_to_matrix,
-    view_rays,
     yaw_of,
 )
 from .stick import StickMap
@@ -55,11 +66,12 @@ from .traits import OperatorTraits
 
 __all__ = ["HapticLaw", "Modality", "Raycaster", "SyntheticOperator"]
 
-Modality = Literal["egocentric", "haptic", "exocentric"]
-
 _VIEW_RANGE_M = 6.0
 _PREVIEW_FRACTIONS = np.array([1.0, 0.75, 0.5, 0.3, 0.15])
-_VIEWPOINTS_KEPT = 64  # exocentric camera frames remembered (6.4 s at 10 Hz)
+_H = math.sqrt(0.5)
+# a direction per judged margin (perception.MARGIN_AXES; the front halves: ahead-left/right)
+_AXIS_DIRECTIONS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1],
+                             [_H, _H, 0], [_H, -_H, 0]], dtype=float)
 
 
 class Raycaster(Protocol):
@@ -98,9 +110,13 @@ class SyntheticOperator:
 
     Parameters
     ----------
-    modality : {"egocentric", "haptic", "exocentric"}
+    modality : Modality
+        A label (logs) and, without ``view``, the default view; the
+        behaviour comes from what the view shows (judgement errors:
+        ``config.exocentric`` for a render of the map, ``config.egocentric``
+        for the camera) and from the cues felt.
     facility : Raycaster
-        The facility, for ray casts of the view.
+        The facility, for the onboard camera's default view.
     centerline : Centerline
         The route the operator follows.
     target_center : array-like of shape (3,)
@@ -117,11 +133,15 @@ class SyntheticOperator:
     camera_offset : array-like of shape (3,)
         Onboard camera position in the body frame, m.
     haptic : HapticLaw, optional
-        Required for the haptic modality.
+        The actuator layout; required when cues are felt (``intensity``).
     stick : StickMap, optional
         Steady speed per command learnt in training
         (:func:`sim.operator.stick.learn_stick_map`); default: linear up to
         the ``full_*`` speeds of the config.
+    view : View, optional
+        What the operator watches (the station's): default the ROV camera
+        out to 6 m (:class:`OnboardCameraView`), or for the exocentric
+        modality an empty :class:`MapRenderView` fed by :meth:`see_frame`.
     """
 
     def __init__(
@@ -139,36 +159,33 @@ class SyntheticOperator:
         camera_offset,
         haptic: HapticLaw | None = None,
         stick: StickMap | None = None,
+        view: View | None = None,
     ) -> None:
-        if modality not in ("egocentric", "haptic", "exocentric"):
+        if modality not in MODALITIES:
             raise ValueError(f"unknown modality {modality!r}")
-        if modality == "haptic" and haptic is None:
-            raise ValueError("the haptic modality needs the actuators' HapticLaw")
-        self.modality = modality
+        self.modality = modality  # a label for logs; behaviour reads only the view and the cues
         self.facility = facility
         self.route = centerline
         self.target = np.asarray(target_center, dtype=float)
         self.cfg = config
         self.traits = traits
-        self.haptic = haptic if modality == "haptic" else None
-        self.view = config.exocentric if modality == "exocentric" else config.egocentric
+        # the actuator layout learnt in training; used for whatever cues are felt
+        # (a station without a suit feels none: Station.felt -> None)
+        self.haptic = haptic
+        # the judged margin nearest each actuator's sector (for sectors_seen)
+        self._sector_axis = (None if haptic is None else
+                             np.argmax(np.asarray(haptic.directions, float) @ _AXIS_DIRECTIONS.T, axis=1))
         self.half = np.asarray(half_extents, dtype=float)
-        self.cam = (
-            np.zeros(3) if modality == "exocentric" else np.asarray(camera_offset, dtype=float)
-        )
-        self.rays_body = view_rays(self.view)  # (R, 3)
-        # exocentric: the DAVS camera frames received (see_viewpoint), and the extra error
-        # on margins set by a surface the camera does not see, which tops the exocentric
-        # judgement error up to the egocentric one (variances of independent OU errors
-        # add); drawn from its own stream, so the other errors draw what they drew before
-        self._viewpoints: deque[tuple[int, np.ndarray, np.ndarray, float]] = deque(maxlen=_VIEWPOINTS_KEPT)
-        self._hidden_err: OUProcess | None = None
-        if modality == "exocentric":
-            ego = config.egocentric
-            top_up = math.sqrt(max(ego.margin_error_rel**2 - self.view.margin_error_rel**2, 0.0))
-            self._hidden_err = OUProcess(rng.spawn(1)[0], top_up / traits.skill, tau_s=ego.error_tau_s, size=8)
+        if view is None:  # stand-in for the station's view (tests): the one a station would give
+            view = (MapRenderView(self.half) if modality == "exocentric" else OnboardCameraView(
+                facility, config.egocentric, camera_offset=camera_offset, half_extents=self.half,
+                range_m=_VIEW_RANGE_M))
+        self.view_model: View = view
+        # judgement errors of what is watched: a render of the map (DAVS) or the camera
+        self.view = config.exocentric if isinstance(view, MapRenderView) else config.egocentric
         self.last_preview_m = 0.0
-        self.last_hidden = np.zeros(8, dtype=bool)
+        self.last_seen_axes = np.zeros(8, dtype=bool)
+        self.last_rotation = 0.0
         if stick is None:
             full = [
                 config.full_surge_speed_m_s,
@@ -183,7 +200,9 @@ class SyntheticOperator:
         self.dt_s = 1.0 / config.rate_hz
 
         skill = traits.skill
-        self._predict = min(config.prediction * skill, 1.0)
+        self._predict = min(config.prediction * skill * traits.prediction_gain, 1.0)
+        # share of the kept margins given up while a cue is felt (Wilde 1982)
+        self._give_up = min(max(traits.risk_compensation, 0.0), 1.0)
         # effective loop delay at crossover: round trip, reaction, hand, vehicle, frame interval
         self._wc = crossover_frequency(
             self.latency_s
@@ -226,113 +245,54 @@ class SyntheticOperator:
 
     # --- perception ------------------------------------------------------------------
 
-    def see_viewpoint(self, t_ns: int, *, position, rotation, half_angle_deg: float) -> None:
-        """Receive one frame of the exocentric (DAVS) camera.
+    def see_frame(self, frame: MapFrame) -> None:
+        """Receive one frame of the exocentric (DAVS) camera (a render of the map).
 
         The operator judges the telemetry of time t from the picture that
-        showed it: the latest frame computed from telemetry no newer than t.
-
-        Parameters
-        ----------
-        t_ns : int
-            Time of the telemetry the frame was computed from, ns.
-        position : array-like of shape (3,)
-            Camera position c_final in the world, m.
-        rotation : array-like of shape (3, 3)
-            R_wv: columns are the camera's forward (its optical axis, towards
-            the ROV), left and up axes in the world.
-        half_angle_deg : float
-            Half-angle of the camera's view cone, degrees.
+        showed it: the latest frame computed from telemetry no newer than t
+        (:class:`MapRenderView`). Ignored by a view that is not the map's.
         """
-        self._viewpoints.append(
-            (
-                int(t_ns),
-                np.array(position, dtype=float).reshape(3),
-                np.array(rotation, dtype=float).reshape(3, 3),
-                math.cos(math.radians(half_angle_deg)),
-            )
-        )
+        show = getattr(self.view_model, "show", None)
+        if show is not None:
+            show(frame)
 
     def _look(self, tel: Telemetry) -> tuple[np.ndarray, float]:
-        """One view frame: cast the rays; return true margins (8,) and the visible preview, m.
+        """One look at the view: true margins (8,) and the visible preview, m.
 
         The preview is the arc length ahead of the vehicle's route position up
-        to the farthest candidate point that is in the field of view and not
-        hidden behind a surface (all of ``preview_m`` for an unoccluded view).
-
-        Exocentric: the margins come from the rays around the vehicle's
-        centre, and those set by a surface the DAVS camera does not see
-        (outside its view cone or behind another surface, from c_final) carry
-        the egocentric judgement error instead of the exocentric one; the
-        route ahead counts as visible where the camera sees it. The paper's
-        DAVS chooses the camera to keep the ROV unoccluded and the visible
-        free space rich (III-B); a surface it leaves hidden is judged no better
-        than from the onboard camera. Before the first frame nothing is seen.
+        to the farthest candidate point the view shows.
         """
-        R = quat_to_matrix(tel.orientation)
-        cam_w = tel.position + R @ self.cam
-        dirs_body = self.rays_body
-        n_rays = len(dirs_body)
         s_prev = self._s_hint + self.view.preview_m * _PREVIEW_FRACTIONS
-        prev_pts = self.route.points_at(s_prev)  # (P, 3)
-        to_prev = prev_pts - cam_w
-        prev_dist = np.linalg.norm(to_prev, axis=1)
-        prev_dirs = to_prev / np.maximum(prev_dist, 1e-9)[:, None]
-
-        origins = np.broadcast_to(cam_w, (n_rays + len(prev_pts), 3))
-        dirs = np.vstack([dirs_body @ R.T, prev_dirs])
-        dist = np.asarray(self.facility.raycast(origins, dirs, _VIEW_RANGE_M), dtype=float)
-        ray_d = dist[:n_rays]
-        ray_d = np.where(ray_d <= _VIEW_RANGE_M, ray_d, np.nan)
-        hits_body = self.cam + ray_d[:, None] * dirs_body
-        margins = margins_from_hits(hits_body, self.half)
-
-        if self.modality == "exocentric":
-            frame = next((f for f in reversed(self._viewpoints) if f[0] <= tel.t_ns), None)
-            hit = np.isfinite(ray_d)
-            n_hit = int(hit.sum())
-            targets = np.vstack([cam_w + ray_d[hit, None] * dirs[:n_rays][hit], prev_pts])
-            if frame is None:
-                seen = np.zeros(len(targets), dtype=bool)
-            else:
-                _, eye, rot, cos_half = frame
-                seen = camera_sees(self.facility, eye, targets, forward=rot[:, 0], cos_half_angle=cos_half)
-            seen_hits = np.zeros(n_rays, dtype=bool)
-            seen_hits[hit] = seen[:n_hit]
-            hidden = hidden_margin_axes(hits_body, seen_hits, self.half)
-            err = self._hidden_err.step(self._frame_every * self.dt_s)
-            margins = np.where(hidden, margins * np.exp(err), margins)
-            visible = seen[n_hit:]
-            self.last_hidden = hidden
-        elif self.view.occluded:
-            prev_body = prev_dirs @ R  # world → body
-            az = np.degrees(np.arctan2(prev_body[:, 1], prev_body[:, 0]))
-            el = np.degrees(np.arcsin(np.clip(prev_body[:, 2], -1, 1)))
-            visible = (
-                (np.abs(az) <= self.view.hfov_deg / 2)
-                & (np.abs(el) <= self.view.vfov_deg / 2)
-                & (dist[n_rays:] >= prev_dist - 0.05)
-            )
-        else:
-            visible = np.ones(len(prev_pts), dtype=bool)
+        look = self.view_model.look(tel, self.route.points_at(s_prev))
+        self.last_seen_axes = np.asarray(look.seen_axes, dtype=bool)
         preview = 0.0
-        if visible.any():
-            k = int(np.argmax(visible))  # candidates run far → near
+        if look.visible.any():
+            k = int(np.argmax(look.visible))  # candidates run far → near
             preview = float(s_prev[k] - self._s_hint)
         self.last_preview_m = preview
-        return margins, preview
+        # angle between the view's heading and the vehicle's shown in it, 0–1 (× π rad)
+        view_yaw = getattr(look, "view_yaw_rad", None)
+        self.last_rotation = (0.0 if view_yaw is None
+                              else abs(_wrap(view_yaw - yaw_of(tel.orientation))) / math.pi)
+        return np.asarray(look.margins, dtype=float), preview
+
+    def sectors_seen(self) -> np.ndarray | None:
+        """Which actuator sectors' margins the last look at the view showed, (N,) bool.
+
+        Each sector takes the judged margin whose direction is nearest its own
+        (:data:`~sim.operator.perception.MARGIN_AXES`); that margin is seen when
+        the view shows the surface setting it (``Look.seen_axes``: the onboard
+        camera's field of view, the surfaces a render of the map shows). None
+        without a :class:`HapticLaw`. For the log's ``/view/margins_seen``
+        (not written yet: needs a schema, a writer call and a reader).
+        """
+        if self._sector_axis is None:
+            return None
+        return self.last_seen_axes[self._sector_axis].copy()
 
     def _axis_seen(self, axis: int) -> bool:
-        """Whether the surface setting margin ``axis`` (front 0, left 2, right 3) is in view.
-
-        In the view's field of view (the onboard camera's 80° sees ahead, not
-        beside) and, for the exocentric view, not hidden from the DAVS camera
-        in the last frame judged.
-        """
-        if self.modality == "exocentric":
-            return not bool(self.last_hidden[axis])
-        az = 0.0 if axis == 0 else 90.0
-        return az <= self.view.hfov_deg / 2
+        """Whether the surface setting margin ``axis`` (front 0, left 2, right 3) is in view."""
+        return bool(self.last_seen_axes[axis])
 
     # --- the update ------------------------------------------------------------------
 
@@ -363,6 +323,8 @@ class SyntheticOperator:
         if telemetry is not None:
             self._vis_rt.send(t_ns, telemetry)
         if intensity is not None:
+            if self.haptic is None:
+                raise ValueError("felt cues need the actuators' HapticLaw (haptic=...)")
             self._hap_rt.send(t_ns, np.asarray(intensity, dtype=float))
         tel = self._vis_rt.receive(t_ns)
         felt = self._hap_rt.receive(t_ns)
@@ -373,7 +335,9 @@ class SyntheticOperator:
             self._view = self._look(tel)
         self._frames += 1
         raw_margins, preview_visible_m = self._view
-        margins = self.view.distance_scale * raw_margins * np.exp(margin_err)
+        # mental rotation of the view into the vehicle's frame: errors grow with the angle
+        err_scale = 1.0 + self.cfg.rotation_error_gain * self.last_rotation / self.traits.rotation_skill
+        margins = self.view.distance_scale * raw_margins * np.exp(err_scale * margin_err)
         self.last_margins = margins
 
         # judged pose, extrapolated over part of the loop latency
@@ -383,8 +347,8 @@ class SyntheticOperator:
         lateral = lateral / nl if nl > 1e-6 else np.array([0.0, 1.0, 0.0])
         ahead = self._predict * self.latency_s
         pos = tel.position + ahead * tel.linear_velocity
-        pos = pos + pos_err[0] * lateral + np.array([0.0, 0.0, pos_err[1]])
-        yaw = yaw_of(tel.orientation) + yaw_err + ahead * tel.yaw_rate
+        pos = pos + err_scale * (pos_err[0] * lateral + np.array([0.0, 0.0, pos_err[1]]))
+        yaw = yaw_of(tel.orientation) + err_scale * yaw_err + ahead * tel.yaw_rate
         cy, sy = math.cos(yaw), math.sin(yaw)
         proj = self.route.project(pos, s_hint=self._s_hint)
         self._s_hint, self._tangent = proj.s, proj.tangent
@@ -406,6 +370,18 @@ class SyntheticOperator:
             [cy * v_world[0] + sy * v_world[1], -sy * v_world[0] + cy * v_world[1], v_world[2]]
         )
 
+        # the felt channel: intensity × the person's tactile gain (0: cues ignored)
+        cue = None
+        if self.haptic is not None and felt is not None:
+            h = self.haptic
+            cue = np.minimum(self.traits.tactile_gain * np.maximum(felt, 0.0), h.i_max)
+            if not (cue > 0.0).any():
+                cue = None
+        # risk compensation: while a cue is felt, part of the kept margins is given up
+        keep = 1.0 - self._give_up if cue is not None else 1.0
+        margin_keep = self._margin * keep
+        stop_margin = self.cfg.stop_margin_m * keep
+
         # in a passage seen on both sides, centre between its walls (what the eye
         # judges directly; the route itself is known only through the noisy offset)
         for a, b, axis in ((2, 3, 1), (4, 5, 2)):
@@ -414,7 +390,7 @@ class SyntheticOperator:
                 v_body[axis] += 0.5 * wc * 0.5 * (m_a - m_b)
 
         # walls judged too close push the vehicle away
-        short = np.maximum(self._margin - margins, 0.0)  # front, back, left, right, up, down
+        short = np.maximum(margin_keep - margins, 0.0)  # front, back, left, right, up, down
         # gains of these proportional corrections obey the same crossover limit as steering
         k_avoid = min(self.cfg.avoid_gain, wc)
         v_body[1] += k_avoid * (short[3] - short[2])
@@ -424,12 +400,11 @@ class SyntheticOperator:
         v_body[1] += self.cfg.align_speed_m_s * (wc / self.cfg.crossover_max_rad_s) * (f_right - f_left)
         tight_m = float(np.min(margins[2:6]))
         front_m = float(margins[0])
-        if self.haptic is not None and felt is not None:
-            h = self.haptic
+        if cue is not None:
             clearance = clearance_from_intensity(
-                felt, i_max=h.i_max, d_thresh=h.d_thresh, d_min=h.d_min, gamma=h.gamma
+                cue, i_max=h.i_max, d_thresh=h.d_thresh, d_min=h.d_min, gamma=h.gamma
             )
-            urgency = np.minimum(np.maximum(felt / h.i_max, 0.0), 1.0)  # (N,); = np.clip
+            urgency = np.minimum(np.maximum(cue / h.i_max, 0.0), 1.0)  # (N,); = np.clip
             gain = self.cfg.haptic_gain * wc / self.cfg.crossover_max_rad_s
             push = -(urgency[:, None] * h.directions).sum(axis=0) * gain
             v_body[1:] += push[1:]
@@ -442,7 +417,7 @@ class SyntheticOperator:
         limits = {
             "cruise": self._cruise * max(math.cos(heading_err), 0.0),
             "front": risk_limited_speed(
-                front_m, latency_s=self.latency_s, stop_margin_m=self.cfg.stop_margin_m
+                front_m, latency_s=self.latency_s, stop_margin_m=stop_margin
             ),
             "preview": max(preview_visible_m, 0.3) / max(self.latency_s, 0.5),
             # sideways drift over one loop latency (v·τ·sin ψ_drift) must stay within the margins
@@ -470,10 +445,10 @@ class SyntheticOperator:
         tight_lim = self.cfg.move_and_wait_margin_m * self.traits.caution
         route_seen = preview_visible_m >= max(self.last_speed, 0.0) * self.latency_s
         tight = False
-        for axis, m_axis in ((0, front_m - self.cfg.stop_margin_m), (2, margins[2]), (3, margins[3])):
+        for axis, m_axis in ((0, front_m - stop_margin), (2, margins[2]), (3, margins[3])):
             if m_axis < tight_lim and not (route_seen and self._axis_seen(axis)):
                 tight = True
-        if self.haptic is not None and felt is not None and float(clearance.min()) < tight_lim:
+        if cue is not None and float(clearance.min()) < tight_lim:
             tight = True
         phase = self._mw.update(t_ns * 1e-9, tight=tight)
         self.last_phase = phase

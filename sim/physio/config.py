@@ -10,8 +10,8 @@ from __future__ import annotations
 from pydantic import Field, model_validator
 
 from nirsflow.config import StrictModel
+from nirsflow.vocabulary import MODALITIES
 
-MODALITIES = ("egocentric", "haptic", "exocentric")
 ROIS = ("APFC", "LDLPFC", "RDLPFC")
 
 
@@ -24,25 +24,94 @@ class MontageConfig(StrictModel):
     short_distance_mm: float = Field(8.0, gt=1.0, le=15.0)
 
 
-class WorkloadConfig(StrictModel):
-    """Demand → ROI recruitment with a capacity (inverted U, "cognitive disengagement").
+class DemandConfig(StrictModel):
+    """How the demand channels are read from a trial (``sim.physio.demands``).
 
-    ``demand = base + latency_load·D² + spatial_load[modality]·D + events``,
-    ``recruitment = demand·s + floor·(1 − s)``, ``s = σ((capacity − demand)/width)``,
-    with D the condition's delay in seconds (see ``sim.physio.workload``).
+    Reference levels make each channel dimensionless (1 = the reference);
+    ``docs/parameter-register.md`` gives each value's source or marks it
+    calibrated.
     """
 
-    base_demand: float = Field(1.0, ge=0.0)
-    latency_load_per_s2: float = Field(1.2, ge=0.0)
-    spatial_load_per_s: dict[str, float] = {
-        "egocentric": 1.0,
-        "haptic": 0.8,
-        "exocentric": 0.2,
+    steer_rate_ref_per_s: float = Field(1.5, gt=0.0)  # steering index rate v/W = 1.5 /s → 1
+    min_width_m: float = Field(0.1, gt=0.0)  # narrowest corridor counted (contact)
+    far_m: float = Field(3.0, gt=0.0)  # clearances beyond it count as open water
+    near_m: float = Field(1.0, gt=0.0)  # a sector margin within it is "near"
+    onboard_hfov_deg: float = Field(80.0, gt=0.0, le=360.0)  # the onboard camera (paper III)
+    davs_hidden_angle_deg: float = Field(150.0, gt=90.0, le=180.0)
+    hidden_margin_weight: float = Field(0.5, ge=0.0)
+    rotation_weight: float = Field(0.5, ge=0.0)  # a 180° view-vehicle yaw costs this much
+    wm_ref_m: float = Field(0.5, gt=0.0)  # unseen travel per loop latency of 0.5 m = 1
+    command_deadband: float = Field(0.05, ge=0.0)
+    decision_tau_s: float = Field(2.0, gt=0.0)
+    decision_ref_per_s: float = Field(1.0, gt=0.0)
+    cue_threshold: float = Field(0.1, ge=0.0)
+    cue_ref_per_s: float = Field(0.5, gt=0.0)
+    tactile_intensity_weight: float = Field(0.5, ge=0.0)
+    closing_smooth_s: float = Field(0.5, gt=0.0)
+    pressure_width_s: float = Field(0.25, gt=0.0)
+    reaction_time_s: float = Field(0.3, gt=0.0)  # when the log holds no traits
+    stall_speed_m_s: float = Field(0.05, ge=0.0)
+    # trials without a log (event counts only)
+    nominal_speed_m_s: float = Field(0.5, gt=0.0)
+    nominal_width_m: float = Field(1.0, gt=0.0)
+    near_miss_pressure: float = Field(0.1, ge=0.0)  # time pressure per near miss / min
+
+
+def _resource_weight() -> dict[str, float]:
+    return {"visual_spatial": 0.4, "spatial_wm": 0.4, "decision": 0.3, "tactile": 0.2,
+            "time_pressure": 0.4}
+
+
+def _conflict() -> dict[str, float]:
+    # Wickens (2002) conflict matrix, coarse: pairs sharing the spatial code or the
+    # perceptual-cognitive stage conflict most; a tactile and a visual channel least
+    return {
+        "visual_spatial|spatial_wm": 0.8, "visual_spatial|decision": 0.4,
+        "visual_spatial|tactile": 0.2, "visual_spatial|time_pressure": 0.4,
+        "spatial_wm|decision": 0.6, "spatial_wm|tactile": 0.2, "spatial_wm|time_pressure": 0.4,
+        "decision|tactile": 0.2, "decision|time_pressure": 0.5, "tactile|time_pressure": 0.2,
     }
-    corrections_per_min_gain: float = Field(0.01, ge=0.0)
-    near_misses_per_min_gain: float = Field(0.03, ge=0.0)
-    collision_pct_gain: float = Field(0.5, ge=0.0)
-    trial_demand_sd: float = Field(0.05, ge=0.0)
+
+
+def _roi_resources() -> dict[str, dict[str, float]]:
+    return {
+        "APFC": {"visual_spatial": 0.8, "spatial_wm": 1.0, "decision": 1.3, "tactile": 0.8,
+                 "time_pressure": 1.2},
+        "LDLPFC": {"visual_spatial": 0.7, "spatial_wm": 1.0, "decision": 1.2, "tactile": 0.6,
+                   "time_pressure": 0.8},
+        "RDLPFC": {"visual_spatial": 1.3, "spatial_wm": 1.3, "decision": 0.8, "tactile": 0.8,
+                   "time_pressure": 1.0},
+    }
+
+
+class WorkloadConfig(StrictModel):
+    """Demand channels → multiple-resource demand → engagement → ROI recruitment.
+
+    ``D(t) = base + Σ_k w_k X_k(t) + Σ_{j<k} c_jk X_j(t) X_k(t)`` (Wickens 2002,
+    demand plus conflict), per ROI with the ROI's resource weights;
+    engagement ``s(t) = E(t) · σ((C_p − D(t))/width)`` (motivational
+    intensity: effort follows demand while success is possible and worth it,
+    Brehm & Self 1989; ``E`` judged from the trial's own progress, stalls and
+    collisions); recruitment ``D·s + floor·(1 − s)`` (see ``sim.physio.workload``).
+    ``spatial_load_per_s`` and ``latency_load_per_s2`` are NOT part of the
+    model (0 by default): they inject a known condition effect for
+    validation studies only.
+    """
+
+    demands: DemandConfig = DemandConfig()
+    base_demand: float = Field(1.0, ge=0.0)
+    resource_weight: dict[str, float] = Field(default_factory=_resource_weight)
+    conflict: dict[str, float] = Field(default_factory=_conflict)
+    conflict_scale: float = Field(0.3, ge=0.0)  # conflict term = scale · Σ c_rq X_r X_q
+    roi_resources: dict[str, dict[str, float]] = Field(default_factory=_roi_resources)
+    roi_resource_sd: float = Field(0.2, ge=0.0)  # per-person log-SD of each ROI × resource weight
+    trial_demand_sd: float = Field(0.08, ge=0.0)  # trial-to-trial log-SD of demand
+    success_window_s: float = Field(20.0, gt=0.0)
+    success_progress_ref_m_s: float = Field(0.3, gt=0.0)
+    success_threshold: float = Field(0.25)
+    success_width: float = Field(0.1, gt=0.0)
+    stall_weight: float = Field(1.0, ge=0.0)
+    collision_weight: float = Field(3.0, ge=0.0)
     capacity_mean: float = Field(1.7, gt=0.0)
     capacity_sd: float = Field(0.2, ge=0.0)
     collapse_width: float = Field(0.08, gt=0.0)
@@ -54,6 +123,52 @@ class WorkloadConfig(StrictModel):
     channel_gain_sd: float = Field(0.15, ge=0.0)
     outside_roi_gain: float = Field(0.2, ge=0.0)
     short_channel_brain_fraction: float = Field(0.05, ge=0.0, le=1.0)
+    # validation only: injected condition effects (0 = none; the study model has none)
+    spatial_load_per_s: dict[str, float] = {m: 0.0 for m in MODALITIES}
+    latency_load_per_s2: float = Field(0.0, ge=0.0)
+
+    @model_validator(mode="after")
+    def _known_resources(self) -> WorkloadConfig:
+        from .demands import RESOURCES
+
+        bad = set(self.resource_weight) - set(RESOURCES)
+        for w in self.roi_resources.values():
+            bad |= set(w) - set(RESOURCES)
+        for pair in self.conflict:
+            bad |= set(pair.split("|")) - set(RESOURCES)
+        if bad:
+            raise ValueError(f"unknown resource(s) {sorted(bad)}; use {', '.join(RESOURCES)}")
+        return self
+
+
+_TLX = ("mental", "physical", "temporal", "performance", "effort", "frustration")
+
+
+class TlxConfig(StrictModel):
+    """Synthetic NASA-TLX ratings (``sim.physio.tlx``): person anchors and gains per subscale.
+
+    ``rating = anchor_p + gain_p · (quantity − reference) + noise``, rounded to
+    the scale's steps of 5 and clipped to 0–100; anchors ~ N(anchor, anchor_sd),
+    gains log-normal around ``gain`` (log-SD ``gain_sd``), per person.
+    """
+
+    anchor: dict[str, float] = {"mental": 50.0, "physical": 30.0, "temporal": 40.0,
+                                "performance": 30.0, "effort": 50.0, "frustration": 30.0}
+    reference: dict[str, float] = {"mental": 1.6, "physical": 0.5, "temporal": 0.3,
+                                   "performance": 0.1, "effort": 0.8, "frustration": 0.2}
+    gain: dict[str, float] = {"mental": 40.0, "physical": 60.0, "temporal": 40.0,
+                              "performance": 40.0, "effort": 30.0, "frustration": 50.0}
+    anchor_sd: float = Field(10.0, ge=0.0)
+    gain_sd: float = Field(0.3, ge=0.0)
+    noise_sd: float = Field(7.0, ge=0.0)
+
+    @model_validator(mode="after")
+    def _every_subscale(self) -> TlxConfig:
+        for name in ("anchor", "reference", "gain"):
+            missing = set(_TLX) - set(getattr(self, name))
+            if missing:
+                raise ValueError(f"tlx.{name} lacks {sorted(missing)}")
+        return self
 
 
 class NoiseConfig(StrictModel):
@@ -123,3 +238,4 @@ class PhysioConfig(StrictModel):
     noise: NoiseConfig = NoiseConfig()
     artifacts: ArtifactConfig = ArtifactConfig()
     coupling: CouplingConfig = CouplingConfig()
+    tlx: TlxConfig = TlxConfig()

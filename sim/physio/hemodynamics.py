@@ -71,3 +71,24 @@ def block_regressors(
     hrf = canonical_hrf(sfreq)
     convolved = signal.fftconvolve(boxcars, hrf[np.newaxis, :], axes=1)[:, :n_times]
     return amplitudes.T @ convolved
+
+
+def convolve_hrf(series: np.ndarray, sfreq: float) -> np.ndarray:
+    """Time-varying amplitude(s) ⊗ the canonical HRF (causal, same length).
+
+    Parameters
+    ----------
+    series : ndarray of shape (n_signals, n_times)
+        Amplitude over time of each signal (0 outside trials).
+    sfreq : float
+        Sampling rate (Hz).
+
+    Returns
+    -------
+    response : ndarray of shape (n_signals, n_times)
+        A constant amplitude held long enough settles at that amplitude (the
+        HRF has unit sum), as :func:`block_regressors` for a boxcar.
+    """
+    series = np.atleast_2d(np.asarray(series, float))
+    hrf = canonical_hrf(sfreq)
+    return signal.fftconvolve(series, hrf[np.newaxis, :], axes=1)[:, : series.shape[1]]

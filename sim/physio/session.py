@@ -4,11 +4,13 @@
 how long it lasted, what happened in it) into a raw-intensity recording of
 the whole session, with the events and the true parameters beside it:
 
-1. workload (``sim.physio.workload``): demand per trial, capacity,
-   recruitment per ROI;
-2. hemodynamics (``sim.physio.hemodynamics``): HRF-shaped HbO / HbR in each
-   channel, scaled by its ROI's recruitment and a channel gain (5 % of it in
-   short channels, Brigadoi & Cooper 2015);
+1. demands over time (``sim.physio.demands``) from each trial's MCAP log
+   (``TrialRecord.log_path``), or constant ones from its event counts when
+   there is no log; workload (``sim.physio.workload``): multiple-resource
+   demand, engagement, recruitment per ROI over time;
+2. hemodynamics (``sim.physio.hemodynamics``): each ROI's time-varying
+   recruitment convolved with the HRF, scaled by a channel gain (5 % of it
+   in short channels, Brigadoi & Cooper 2015);
 3. noise (``sim.physio.noise``): superficial systemic signal (cardiac,
    respiration, Mayer, regional), a cerebral share of the Mayer waves, a
    small task-locked scalp response, drift and white noise;
@@ -34,13 +36,17 @@ import pandas as pd
 
 from .artifacts import artifact_waveforms, draw_artifacts
 from .config import ROIS, PhysioConfig
-from .hemodynamics import block_regressors
+from .demands import RESOURCES, demands_from_counts, demands_from_log
+from .hemodynamics import block_regressors, convolve_hrf
 from .intensity import baseline_intensity, decoupled_od, hb_to_od, od_to_intensity
 from .montage import Montage, make_info, make_montage, roi_map
 from .noise import band_noise, drift, wandering_oscillation
-from .workload import demand, draw_participant, recruitment
+from .tlx import rate_tlx
+from .workload import draw_participant, trial_workload
 
 PHYSIO_STREAM = 0x50485953  # "PHYS": keeps the physiology stream apart from trial streams
+TLX_STREAM = 0x544C58  # "TLX": the questionnaire's own stream (the recording's bytes do not
+                       # depend on it)
 MEAS_DATE = dt.datetime(2026, 1, 5, 9, 0, 0, tzinfo=dt.UTC)
 
 
@@ -62,6 +68,9 @@ class TrialRecord:
         Counts from the trial log.
     collision_rate_pct : float
         Share of traversal time in collision (%).
+    log_path : str, optional
+        The trial's MCAP log: demands are read from it; without one they
+        come from the counts above (constant over the trial).
     """
 
     run: int
@@ -73,6 +82,7 @@ class TrialRecord:
     n_near_misses: int = 0
     n_collisions: int = 0
     collision_rate_pct: float = 0.0
+    log_path: str | None = None
 
     @property
     def trial_type(self) -> str:
@@ -97,18 +107,23 @@ class Session:
         Columns ``onset, duration, trial_type, run, modality, delay_s``.
     truth : pandas.DataFrame
         One row per trial × ROI: ``participant_id, run, modality, delay_s,
-        trial_type, roi, demand, capacity, engaged, recruitment, hbo_uM, hbr_uM``
+        trial_type, roi, demand, roi_demand, capacity, success, engaged, recruitment,
+        hbo_uM, hbr_uM, x_<resource> (mean of each demand channel), from_log``
         (``hbo_uM``: mean plateau HbO over the ROI's channels, the β an
         analysis with a unit-plateau regressor should recover).
     params : dict
         JSON-serialisable participant parameters: capacity, ROI gains, bad
         channels, artifacts, channel gains, physiological frequencies.
+    tlx : pandas.DataFrame
+        Synthetic NASA-TLX per trial (``sim.physio.tlx``, columns
+        :data:`~sim.physio.tlx.TLX_COLUMNS`), from its own seeded stream.
     """
 
     raw: mne.io.RawArray
     events: pd.DataFrame
     truth: pd.DataFrame
     params: dict = field(default_factory=dict)
+    tlx: pd.DataFrame | None = None
 
 
 def _check_trials(trials: Sequence[TrialRecord], duration_s: float) -> None:
@@ -165,29 +180,40 @@ def simulate_session(
     rois = roi_map(montage)
     roi_of = {ch: roi for roi, chans in rois.items() for ch in chans}
 
-    # 1. workload
+    # 1. workload over time
     wl = config.workload
     person = draw_participant(rng, wl)
-    demands = np.array([
-        demand(tr.modality, tr.delay_s, duration_s=tr.duration_s, n_corrections=tr.n_corrections,
-               n_near_misses=tr.n_near_misses, collision_rate_pct=tr.collision_rate_pct,
-               config=wl, noise=float(rng.normal(0.0, wl.trial_demand_sd)))
-        for tr in trials
-    ])
-    recruit, engaged = recruitment(demands, person.capacity, wl)
+    times = np.arange(n_times) / sfreq
+    loads = []
+    for tr in trials:
+        series = _trial_demands(tr, wl, sfreq)
+        factor = float(np.exp(rng.normal(0.0, wl.trial_demand_sd) - wl.trial_demand_sd**2 / 2))
+        loads.append((series, trial_workload(series, person, wl, trial_factor=factor,
+                                             modality=tr.modality, delay_s=tr.delay_s)))
+    roi_series = np.zeros((len(ROIS), n_times))
+    for tr, (_, w) in zip(trials, loads):
+        inside = (times >= tr.onset_s) & (times < tr.onset_s + tr.duration_s)
+        rel = w.t - w.t[0] if w.t.size else w.t  # the series from the trial's own start
+        for k, roi in enumerate(ROIS):
+            roi_series[k, inside] = np.interp(times[inside] - tr.onset_s, rel,
+                                              w.roi_recruitment[roi])
+    demands = np.array([float(np.mean(w.demand)) if w.demand.size else 0.0 for _, w in loads])
 
-    # 2. hemodynamics: channel gain g_c · roi gain, recruitment per trial
+    # 2. hemodynamics: the ROI recruitment series ⊗ HRF, channel gain g_c · roi gain
     ch_gain = np.clip(rng.normal(1.0, wl.channel_gain_sd, n_pairs), 0.0, None)
     mean_roi_gain = float(np.mean([person.roi_gain[r] for r in ROIS]))
+    conv = convolve_hrf(np.vstack([roi_series, roi_series.mean(axis=0, keepdims=True)]), sfreq)
+    row = {roi: k for k, roi in enumerate(ROIS)}
+    pair_row = np.array([row.get(roi_of.get(p), len(ROIS)) for p in pairs])
+    pair_row[short] = len(ROIS)
     pair_gain = np.array([
         person.roi_gain[roi_of[p]] if p in roi_of else wl.outside_roi_gain * mean_roi_gain
         for p in pairs
     ]) * ch_gain
     pair_gain[short] = wl.short_channel_brain_fraction * mean_roi_gain * ch_gain[short]
-    amplitudes = wl.hbo_per_unit_uM * recruit[:, np.newaxis] * pair_gain[np.newaxis, :]
     onsets = [tr.onset_s for tr in trials]
     durations = [tr.duration_s for tr in trials]
-    evoked = block_regressors(onsets, durations, amplitudes, n_times=n_times, sfreq=sfreq)
+    evoked = wl.hbo_per_unit_uM * pair_gain[:, np.newaxis] * conv[pair_row]
     hbo = evoked.copy()
     hbr = wl.hbr_ratio * evoked
 
@@ -219,19 +245,23 @@ def simulate_session(
 
     raw = _make_raw(intensity, montage, config, participant_id, trials)
     events = _events_table(trials)
-    truth = _truth_table(trials, participant_id, demands, person.capacity, engaged, recruit,
-                         person.roi_gain, rois, ch_gain, pairs, bad, config)
+    truth = _truth_table(trials, participant_id, loads, person, rois, ch_gain, pairs, bad,
+                         config)
     params = {
         "participant_id": participant_id,
         "capacity": person.capacity,
         "roi_gain": person.roi_gain,
+        "roi_resources": person.roi_resources,
         "bad_channels": [pairs[i] for i in bad_idx],
         "artifacts": [a.as_dict() for a in artifacts],
         "channel_gain": dict(zip(pairs, pair_gain.round(6).tolist())),
         "physiology_hz": freqs,
         "seed": [study_seed, participant_index, PHYSIO_STREAM],
     }
-    return Session(raw=raw, events=events, truth=truth, params=params)
+    tlx = rate_tlx(loads, [tr.run for tr in trials], [tr.trial_type for tr in trials],
+                   np.random.default_rng(np.random.SeedSequence([study_seed, participant_index,
+                                                                 TLX_STREAM])), config.tlx)
+    return Session(raw=raw, events=events, truth=truth, params=params, tlx=tlx)
 
 
 def _physiology(rng, montage, nz, *, n_times, sfreq, onsets, durations, demands):
@@ -318,21 +348,44 @@ def _events_table(trials: Sequence[TrialRecord]) -> pd.DataFrame:
     })
 
 
-def _truth_table(trials, participant_id, demands, capacity, engaged, recruit, roi_gain, rois,
-                 ch_gain, pairs, bad, config) -> pd.DataFrame:
-    """Per trial × ROI truth; ``hbo_uM`` averages the ROI's well-coupled channels."""
+def _trial_demands(tr: TrialRecord, wl, sfreq: float):
+    """The trial's demand series: from its log when it has one, else from its counts."""
+    if tr.log_path is not None:
+        from nirsflow.io.trial_log import read_trial_log
+
+        series = demands_from_log(read_trial_log(tr.log_path), wl.demands, sfreq=sfreq)
+        if series.t.size:
+            return series
+    return demands_from_counts(tr.onset_s, tr.duration_s, delay_s=tr.delay_s,
+                               n_corrections=tr.n_corrections, n_near_misses=tr.n_near_misses,
+                               collision_rate_pct=tr.collision_rate_pct, cfg=wl.demands,
+                               sfreq=sfreq)
+
+
+def _truth_table(trials, participant_id, loads, person, rois, ch_gain, pairs, bad,
+                 config) -> pd.DataFrame:
+    """Per trial × ROI truth (means over the trial); ``hbo_uM`` averages the ROI's
+    well-coupled channels (the β of a unit-plateau trial regressor)."""
     wl = config.workload
     gain_of = {p: g for p, g, b in zip(pairs, ch_gain, bad) if not b}
     rows = []
-    for tr, d, s, r in zip(trials, demands, engaged, recruit):
+    for tr, (series, w) in zip(trials, loads):
+        res = series.mean()
         for roi in ROIS:
             good = [gain_of[c] for c in rois[roi] if c in gain_of]
             mean_ch = float(np.mean(good)) if good else float("nan")
-            hbo = wl.hbo_per_unit_uM * roi_gain[roi] * mean_ch * r
+            r = float(np.mean(w.roi_recruitment[roi])) if w.t.size else 0.0
+            hbo = wl.hbo_per_unit_uM * person.roi_gain[roi] * mean_ch * r
             rows.append({
                 "participant_id": participant_id, "run": tr.run, "modality": tr.modality,
                 "delay_s": tr.delay_s, "trial_type": tr.trial_type, "roi": roi,
-                "demand": d, "capacity": capacity, "engaged": s, "recruitment": r,
-                "hbo_uM": hbo, "hbr_uM": wl.hbr_ratio * hbo,
+                "demand": float(np.mean(w.demand)) if w.t.size else 0.0,
+                "roi_demand": float(np.mean(w.roi_demand[roi])) if w.t.size else 0.0,
+                "capacity": person.capacity,
+                "success": float(np.mean(w.success)) if w.t.size else 0.0,
+                "engaged": float(np.mean(w.engaged)) if w.t.size else 0.0,
+                "recruitment": r, "hbo_uM": hbo, "hbr_uM": wl.hbr_ratio * hbo,
+                **{f"x_{k}": res[k] for k in RESOURCES},
+                "from_log": series.from_log,
             })
     return pd.DataFrame(rows)

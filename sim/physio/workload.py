@@ -1,33 +1,37 @@
-"""Workload model: condition and trial events → demand → ROI recruitment with a capacity.
+"""Workload model: demands over time → multiple-resource demand → engagement → ROI recruitment.
 
-The paper's fNIRS result (V-C, VI-B) is an inverted U: prefrontal HbO rises
-with task demand until working memory is overwhelmed, and then falls — its
-"cognitive disengagement" (egocentric at 0.5 s delay), up to a delay (1.0 s)
-at which every modality is past the point of collapse and the modality
-differences wash out. The same shape is reported for graded n-back load
-(Fairclough et al. 2018, Neurophotonics 5:035001; Durantin et al. 2014).
-This module states that shape as a model; its constants are in
-:class:`~sim.physio.config.WorkloadConfig`.
+The demand channels of a trial come from what it logged
+(:mod:`sim.physio.demands`: visual-spatial, spatial working memory,
+decisions, tactile, time pressure). They are combined here:
 
-Demand of one trial (dimensionless; 1 = the undelayed task)::
+1. **Multiple resources** (Wickens 2002, Theor Issues Ergon Sci 3:159,
+   "computational model": total interference = demand + conflict)::
 
-    demand = base
-           + latency_load · D²                 # move-and-wait compensation (Ferrell 1965),
-                                               # shared by every modality, accelerating with D
-           + spatial_load[modality] · D        # spatial inference under delay; the
-                                               # exocentric view offloads most of it
-           + g_c · corrections / min + g_n · near misses / min
-           + g_x · collision rate (%)          # what happened in the trial (its log)
-           + ε,  ε ~ N(0, trial_demand_sd)
+       D_k(t) = ε_trial · [ base + Σ_r m_pkr w_r X_r(t) + κ Σ_{r<q} c_rq X_r(t) X_q(t) ]
 
-Recruitment of ROI ``k`` by participant ``p`` with capacity ``C_p``::
+   with ``w_r`` the resource weights, ``c_rq`` the conflict matrix (scaled by
+   ``κ = conflict_scale``), ``m_pkr``
+   the weight of resource ``r`` in ROI ``k`` for participant ``p``
+   (log-normal around the ROI's mean weight), and ``ε_trial`` a trial-to-trial
+   log-normal factor. The participant-level ``D(t)`` is the mean over ROIs.
+2. **Engagement** (motivational intensity theory: Brehm & Self 1989, Annu Rev
+   Psychol 40:109; Richter, Gendolla & Wright 2016, Adv Motiv Sci 3:149):
+   effort follows demand while success is possible and worth it, and is
+   withdrawn when the demand exceeds what the person will invest (their
+   potential motivation, ``C_p``) or success looks impossible::
 
-    s = 1 / (1 + exp((demand − C_p) / width))           # engaged share
-    recruitment = demand · s + floor · (1 − s)          # collapses to ``floor`` past C_p
-    ΔHbO plateau (µM) = hbo_per_unit · roi_gain[k] · g_pk · recruitment
+       E(t) = σ((progress(t)/v_ref − w_s·stalled(t) − w_c·colliding(t) − e0) / w_e)
+       s(t) = E(t) · σ((C_p − D(t)) / width)
 
-with ``C_p ~ N(capacity_mean, capacity_sd)`` and ``g_pk`` log-normal around 1
-(``roi_gain_sd``), drawn once per participant.
+   where progress, stall and collision shares are taken over the trailing
+   ``success_window_s`` of the trial itself.
+3. **Recruitment** of ROI ``k``: ``r_k(t) = D_k(t)·s(t) + floor·(1 − s(t))``;
+   its HbO amplitude is ``hbo_per_unit · roi_gain_k · g_pk · r_k(t)``, which
+   :mod:`sim.physio.session` convolves with the HRF.
+
+No term depends on the modality: an interface changes the workload only
+through what its trials logged. ``spatial_load_per_s`` / ``latency_load_per_s2``
+(0 by default) add a known condition effect for validation studies.
 """
 
 from __future__ import annotations
@@ -37,6 +41,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import ROIS, WorkloadConfig
+from .demands import RESOURCES, DemandSeries
+
+__all__ = ["ParticipantWorkload", "TrialWorkload", "draw_participant", "recruitment",
+           "success_expectancy", "trial_workload"]
 
 
 @dataclass(frozen=True)
@@ -46,71 +54,136 @@ class ParticipantWorkload:
     Attributes
     ----------
     capacity : float
-        Demand above which recruitment collapses (``C_p``).
+        Potential motivation ``C_p``: demand above which effort is withdrawn.
     roi_gain : dict of str to float
         ``roi_gain[k] · g_pk`` for each ROI.
+    roi_resources : dict of str to dict of str to float
+        ``m_pkr``: weight of each resource in each ROI for this participant.
     """
 
     capacity: float
     roi_gain: dict[str, float]
+    roi_resources: dict[str, dict[str, float]]
+
+
+@dataclass(frozen=True)
+class TrialWorkload:
+    """The workload of one trial over time (on its demand grid).
+
+    Attributes
+    ----------
+    t : ndarray (n,)
+    demand : ndarray (n,)
+        ``D(t)``, the mean over ROIs.
+    roi_demand, roi_recruitment : dict of str to ndarray (n,)
+    engaged : ndarray (n,)
+        ``s(t)``.
+    success : ndarray (n,)
+        ``E(t)``.
+    """
+
+    t: np.ndarray
+    demand: np.ndarray
+    roi_demand: dict[str, np.ndarray]
+    roi_recruitment: dict[str, np.ndarray]
+    engaged: np.ndarray
+    success: np.ndarray
+
+
+def _lognormal(rng: np.random.Generator, sd: float, size=None):
+    return np.exp(rng.normal(0.0, sd, size) - sd**2 / 2)
 
 
 def draw_participant(rng: np.random.Generator, config: WorkloadConfig) -> ParticipantWorkload:
-    """Draw a participant's capacity and ROI gains."""
+    """Draw a participant's capacity, ROI gains and ROI resource weights."""
     capacity = float(max(0.1, rng.normal(config.capacity_mean, config.capacity_sd)))
     gains = {}
     for roi in ROIS:
-        g = float(np.exp(rng.normal(0.0, config.roi_gain_sd) - config.roi_gain_sd**2 / 2))
-        gains[roi] = config.roi_gain.get(roi, 0.0) * g
-    return ParticipantWorkload(capacity=capacity, roi_gain=gains)
+        gains[roi] = config.roi_gain.get(roi, 0.0) * float(_lognormal(rng, config.roi_gain_sd))
+    res = {}
+    for roi in ROIS:
+        mean = config.roi_resources.get(roi, {})
+        res[roi] = {r: float(mean.get(r, 1.0) * _lognormal(rng, config.roi_resource_sd))
+                    for r in RESOURCES}
+    return ParticipantWorkload(capacity=capacity, roi_gain=gains, roi_resources=res)
 
 
-def demand(
-    modality: str,
-    delay_s: float,
-    *,
-    duration_s: float,
-    n_corrections: int,
-    n_near_misses: int,
-    collision_rate_pct: float,
-    config: WorkloadConfig,
-    noise: float = 0.0,
-) -> float:
-    """Demand of one trial (see the module docstring); ``noise`` is the drawn ε."""
-    if modality not in config.spatial_load_per_s:
-        raise ValueError(f"no spatial load configured for modality {modality!r}")
-    minutes = max(duration_s, 1e-9) / 60.0
-    return float(
-        config.base_demand
-        + config.latency_load_per_s2 * delay_s**2
-        + config.spatial_load_per_s[modality] * delay_s
-        + config.corrections_per_min_gain * n_corrections / minutes
-        + config.near_misses_per_min_gain * n_near_misses / minutes
-        + config.collision_pct_gain * collision_rate_pct
-        + noise
-    )
-
-
-def recruitment(demand_value: float | np.ndarray, capacity: float, config: WorkloadConfig):
-    """Recruitment with collapse past capacity: ``demand·s + floor·(1 − s)``.
+def recruitment(demand_value, capacity: float, config: WorkloadConfig, success=1.0):
+    """Recruitment with withdrawal of effort: ``D·s + floor·(1 − s)``, ``s = E·σ((C − D)/w)``.
 
     Parameters
     ----------
     demand_value : float or ndarray
-        Demand(s).
     capacity : float
-        The participant's capacity ``C_p``.
+        The participant's ``C_p``.
+    success : float or ndarray, default=1.0
+        Success expectancy ``E`` (1: success is possible).
 
     Returns
     -------
-    recruitment : float or ndarray
+    recruitment, engaged : float or ndarray
         Same shape as ``demand_value``.
-    engaged : float or ndarray
-        The engaged share ``s`` in (0, 1).
     """
     d = np.asarray(demand_value, float)
-    s = 1.0 / (1.0 + np.exp((d - capacity) / config.collapse_width))
+    s = np.asarray(success, float) / (1.0 + np.exp((d - capacity) / config.collapse_width))
     r = d * s + config.collapse_floor * (1.0 - s)
-    if np.ndim(demand_value) == 0:
+    if np.ndim(demand_value) == 0 and np.ndim(success) == 0:
         return float(r), float(s)
     return r, s
+
+
+def _trailing_mean(x: np.ndarray, n: int) -> np.ndarray:
+    c = np.concatenate([[0.0], np.cumsum(x, dtype=float)])
+    idx = np.arange(1, x.size + 1)
+    lo = np.maximum(0, idx - n)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+def success_expectancy(series: DemandSeries, config: WorkloadConfig) -> np.ndarray:
+    """``E(t)`` from the trial's progress, stalls and collisions over the trailing window."""
+    t = series.t
+    if t.size == 0:
+        return np.zeros(0)
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    n = max(1, int(round(config.success_window_s / dt)))
+    prog = series.progress_m
+    lag = np.concatenate([np.full(min(n, prog.size), prog[0]), prog[:-n]]) if prog.size > n \
+        else np.full(prog.size, prog[0])
+    elapsed = np.minimum(np.arange(1, t.size + 1) * dt, n * dt)
+    rate = (prog - lag) / elapsed
+    # the first window has not shown anything yet: start from the reference rate
+    early = np.arange(t.size) < n
+    rate = np.where(early, np.maximum(rate, config.success_progress_ref_m_s), rate)
+    stall = _trailing_mean(series.stalled.astype(float), n)
+    coll = _trailing_mean(series.colliding.astype(float), n)
+    z = (rate / config.success_progress_ref_m_s - config.stall_weight * stall
+         - config.collision_weight * coll - config.success_threshold) / config.success_width
+    return 1.0 / (1.0 + np.exp(-np.clip(z, -50, 50)))
+
+
+def trial_workload(series: DemandSeries, person: ParticipantWorkload, config: WorkloadConfig,
+                   *, trial_factor: float = 1.0, modality: str = "", delay_s: float = 0.0
+                   ) -> TrialWorkload:
+    """Demand, engagement and recruitment of one trial over time (module docstring).
+
+    ``modality`` and ``delay_s`` enter only through the validation-only injection
+    terms ``spatial_load_per_s`` and ``latency_load_per_s2`` (0 by default).
+    """
+    x = {r: series.channels[r] for r in RESOURCES}
+    injected = (config.spatial_load_per_s.get(modality, 0.0) * delay_s
+                + config.latency_load_per_s2 * delay_s**2)
+    conflict = np.zeros(series.t.size)
+    for pair, c in config.conflict.items():
+        a, b = pair.split("|")
+        conflict += config.conflict_scale * c * x[a] * x[b]
+    roi_d = {}
+    for roi in ROIS:
+        m = person.roi_resources[roi]
+        load = sum(m[r] * config.resource_weight.get(r, 0.0) * x[r] for r in RESOURCES)
+        roi_d[roi] = trial_factor * (config.base_demand + injected + load + conflict)
+    demand = np.mean([roi_d[r] for r in ROIS], axis=0)
+    success = success_expectancy(series, config)
+    _, engaged = recruitment(demand, person.capacity, config, success)
+    roi_r = {roi: roi_d[roi] * engaged + config.collapse_floor * (1.0 - engaged) for roi in ROIS}
+    return TrialWorkload(t=series.t, demand=demand, roi_demand=roi_d, roi_recruitment=roi_r,
+                         engaged=engaged, success=success)

@@ -1,6 +1,15 @@
 """Differentiable 3DGS renderer (III-C): the public entry point.
 
-``render`` runs the stages of the 3DGS rasteriser in order, each a function
+``render(..., backend=)`` picks the implementation:
+
+- ``"cpu"`` (default): fused numba kernels with a hand-written backward pass
+  (``_cpu_kernels``, wrapped as one ``torch.autograd.Function`` in ``_cpu``);
+- ``"torch"``: the readable reference below, every stage plain torch and
+  differentiated by autograd; the tests hold ``"cpu"`` to it;
+- ``"gsplat"``: gsplat's CUDA rasteriser (``_gsplat``), only where CUDA and the
+  ``gsplat`` package exist; never required.
+
+The ``"torch"`` backend runs the stages of the 3DGS rasteriser in order, each a function
 of its own: covariance (``_gaussians.covariance_3d``) → EWA projection
 (``_project.project_gaussians``) → view-dependent colour
 (``_sh.sh_to_colour``) → tile intersection (``_raster.intersect_tiles``) →
@@ -18,14 +27,16 @@ import torch
 from torch import Tensor
 
 from ._camera import Camera
+from ._cpu import rasterise_cpu
 from ._gaussians import GaussianMap
 from ._project import project_gaussians
 from ._raster import composite_tiles, intersect_tiles
 from ._sh import sh_to_colour
 
-__all__ = ["RasterizeMode", "RenderOutput", "render", "blend_opacities"]
+__all__ = ["RasterizeMode", "RenderBackend", "RenderOutput", "render", "blend_opacities"]
 
 RasterizeMode = Literal["classic", "antialiased"]
+RenderBackend = Literal["cpu", "torch", "gsplat"]
 
 
 @dataclass(frozen=True)
@@ -75,6 +86,7 @@ def render(
     *,
     background: Tensor | None = None,
     mode: RasterizeMode = "classic",
+    backend: RenderBackend = "cpu",
 ) -> RenderOutput:
     """Render ``gmap`` seen by ``camera``.
 
@@ -88,6 +100,9 @@ def render(
         RGB behind the scene; default black.
     mode : {"classic", "antialiased"}, default="classic"
         See :func:`blend_opacities`.
+    backend : {"cpu", "torch", "gsplat"}, default="cpu"
+        Implementation (see the module docstring); all give the same outputs and
+        gradients (``"gsplat"`` within its own float32 CUDA arithmetic).
 
     Returns
     -------
@@ -99,6 +114,26 @@ def render(
         raise ValueError(f"background must have shape (3,), got {tuple(bg.shape)}")
     if mode not in get_args(RasterizeMode):
         raise ValueError(f"mode must be one of {get_args(RasterizeMode)}, got {mode!r}")
+    match backend:
+        case "torch":
+            return _render_torch(gmap, camera, bg, mode)
+        case "cpu":
+            rgb, depth, alpha, radii = rasterise_cpu(gmap, camera, bg, mode)
+            return RenderOutput(rgb=rgb, depth=depth, alpha=alpha, visible=radii > 0, radii=radii)
+        case "gsplat":
+            from ._gsplat import rasterise_gsplat
+
+            rgb, depth, alpha, radii = rasterise_gsplat(gmap, camera, bg, mode)
+            return RenderOutput(rgb=rgb, depth=depth, alpha=alpha, visible=radii > 0, radii=radii)
+        case _:
+            raise ValueError(f"backend must be one of {get_args(RenderBackend)}, got {backend!r}")
+
+
+def _render_torch(
+    gmap: GaussianMap, camera: Camera, bg: Tensor, mode: RasterizeMode
+) -> RenderOutput:
+    """The reference pipeline, stage by stage in torch (autograd gives the backward)."""
+    dtype = gmap.means.dtype
     w, h = camera.width, camera.height
 
     covs = gmap.covariances()  # (N, 3, 3)

@@ -101,9 +101,14 @@ def track_frame(
     image: Tensor,
     camera: Camera,
     *,
+    depth: Tensor | None = None,
     config: TrackingConfig | None = None,
 ) -> TrackResult:
     """Refine ``camera``'s pose so that the map's render matches ``image``.
+
+    With a ``depth`` prior the loss is MonoGS's RGB-D tracking loss,
+    (1 − λ)·photometric + λ·mean over known depth of |D_render − D|
+    (λ = ``config.depth_weight``; MonoGS ``get_loss_tracking_rgbd``, α = 0.95).
 
     Parameters
     ----------
@@ -113,6 +118,8 @@ def track_frame(
         Observed frame, RGB in [0, 1].
     camera : Camera
         Intrinsics and the initial pose (e.g. :func:`constant_velocity_prior`).
+    depth : Tensor of shape (H, W), optional
+        Depth prior, m; 0 where unknown.
     config : TrackingConfig, optional
 
     Returns
@@ -139,6 +146,11 @@ def track_frame(
         opt.zero_grad()
         out = render(fixed, camera.with_pose(se3_exp(rho, phi) @ pose))
         loss = photometric_loss(out.rgb, out.alpha, image, rgb_boundary=cfg.rgb_boundary)
+        if depth is not None and cfg.depth_weight > 0:
+            known = depth > 0
+            err = (out.depth - depth.to(dtype)).abs()[known]
+            depth_term = err.mean() if err.numel() else err.sum()
+            loss = (1 - cfg.depth_weight) * loss + cfg.depth_weight * depth_term
         loss.backward()
         opt.step()
         loss_value = float(loss.detach())

@@ -78,9 +78,20 @@ def model_xml(facility: Facility | None, cfg: VehicleConfig) -> str:
         f'<site name="thruster_{i}" pos="{p[0]:g} {p[1]:g} {p[2]:g}" size="0.02"/>'
         for i, p in enumerate(POSITIONS))
     geoms = facility.mjcf_geoms() if facility is not None else ""
+    assets = facility.mjcf_assets() if facility is not None else ""
     ix, iy, iz = cfg.inertia
+    # The forward camera (sim.camera.RovCamera): at the front face of the hull on its axis,
+    # looking along body +x; MuJoCo cameras look along their −z with +y up, so its x axis is
+    # body −y and its y axis body +z. fovy 64.4° = an 80° horizontal FOV at 4:3.
     return f"""<mujoco model="bluerov2_heavy">
 <option timestep="{1.0 / cfg.physics_hz:.12g}" gravity="0 0 0" density="0" viscosity="0"/>
+<visual>
+<headlight ambient="0.35 0.35 0.35" diffuse="0.65 0.65 0.65" specular="0 0 0"/>
+<map znear="0.001"/>
+</visual>
+<asset>
+{assets}
+</asset>
 <worldbody>
 {geoms}
 <body name="rov" pos="0 0 0">
@@ -89,6 +100,7 @@ def model_xml(facility: Facility | None, cfg: VehicleConfig) -> str:
 <geom name="hull" type="box" size="{hx:g} {hy:g} {hz:g}" contype="1" conaffinity="2"
       friction="{cfg.friction:g} 0.005 0.0001" rgba="0.1 0.3 0.8 1"/>
 {sites}
+<camera name="rov_camera" pos="{hx:g} 0 0" xyaxes="0 -1 0 0 0 1" fovy="64.4"/>
 </body>
 </worldbody>
 </mujoco>

@@ -46,6 +46,17 @@ _COLOURS = {
     "pipe": (176, 112, 54, 255), "beam": (160, 150, 60, 255), "tank": (70, 110, 150, 255),
     "rack_post": (150, 150, 150, 255),
 }
+# label → (checker grey 1, checker grey 2, share of random white marks, tiles per metre)
+_TEXTURES = {
+    "wall": (1.0, 0.7, 0.08, 1.0), "floor": (1.0, 0.6, 0.1, 1.5), "roof": (1.0, 0.6, 0.1, 1.5),
+    "floor_fill": (1.0, 0.75, 0.08, 1.0), "ceiling_fill": (1.0, 0.75, 0.08, 1.0),
+    "pipe": (1.0, 0.8, 0.05, 2.0), "beam": (1.0, 0.75, 0.05, 2.0), "tank": (1.0, 0.8, 0.06, 1.0),
+    "rack_post": (1.0, 0.7, 0.05, 2.0),
+}
+
+
+def _material_name(label: str) -> str:
+    return f"facility_{label}" if label in _TEXTURES else "facility_wall"
 
 
 class Facility:
@@ -301,14 +312,35 @@ class Facility:
             rgba = " ".join(f"{c / 255:.3g}" for c in _COLOURS.get(p.label, (128,) * 4))
             lines.append(f'<geom name="facility_{i}_{p.label}" type="{p.kind}" size="{size}" '
                          f'pos="{pos}" quat="{quat}" rgba="{rgba}" contype="2" conaffinity="1" '
-                         f'group="1"/>')
+                         f'group="1" material="{_material_name(p.label)}"/>')
+        return "\n".join(lines)
+
+    def mjcf_assets(self) -> str:
+        """``<texture>`` and ``<material>`` elements (for an ``<asset>``) the geoms refer to.
+
+        Procedural textures (MuJoCo's built-in ``checker`` with random marks),
+        one per label, so the camera frames have the image gradients that
+        photometric tracking needs (a flat-shaded facility has a few hundred
+        distinct colours per frame). The geom's ``rgba`` multiplies the
+        texture, so each label keeps its colour. ``texuniform`` tiles the
+        texture ``texrepeat`` times per metre whatever the solid's size.
+        """
+        lines = []
+        for label in sorted({p.label if p.label in _TEXTURES else "wall" for p in self.primitives}):
+            r1, r2, marks, repeat = _TEXTURES[label]
+            name = _material_name(label)
+            lines.append(f'<texture name="{name}" type="2d" builtin="checker" '
+                         f'rgb1="{r1} {r1} {r1}" rgb2="{r2} {r2} {r2}" width="64" height="64" '
+                         f'mark="random" random="{marks}" markrgb="1 1 1"/>')
+            lines.append(f'<material name="{name}" texture="{name}" texuniform="true" '
+                         f'texrepeat="{repeat} {repeat}"/>')
         return "\n".join(lines)
 
     def to_mjcf_xml(self) -> str:
         """A complete MJCF model of the facility alone (static geoms in ``<worldbody>``)."""
         return (f'<mujoco model="facility_{self.config.name}_{self.seed}">\n'
-                f'<option gravity="0 0 0"/>\n<worldbody>\n{self.mjcf_geoms()}\n</worldbody>\n'
-                f'</mujoco>\n')
+                f'<option gravity="0 0 0"/>\n<asset>\n{self.mjcf_assets()}\n</asset>\n'
+                f'<worldbody>\n{self.mjcf_geoms()}\n</worldbody>\n</mujoco>\n')
 
     def export_glb(self, path: str | os.PathLike) -> None:
         """Write the facility mesh as binary glTF (GLB), atomically."""

@@ -62,26 +62,56 @@ class SectionFrame:
 
 
 def plan_sections(cfg: FacilityConfig, rng: np.random.Generator) -> list[SectionFrame]:
-    """Place the sections in plan, drawing ``random`` turns so that no two sections overlap."""
+    """Place the sections in plan, drawing ``random`` turns so that no two sections overlap.
+
+    Each ``random`` turn draws once from ``rng`` which way it tries first
+    (left or right, even odds); the turns are then chosen by a depth-first
+    search that takes the drawn way whenever the sections placed so far do not
+    overlap and backtracks otherwise. Every seed therefore gives a facility
+    whenever any choice of the random turns does (the search is total over
+    the 2^k choices), and the result depends on the seed alone. A seed whose
+    first choices fit keeps them, so the search changes no facility that a
+    greedy draw would have built.
+
+    Raises
+    ------
+    UserError
+        No choice of the random turns avoids an overlap (the config itself is
+        impossible, for every seed).
+    """
     secs = cfg.sections
     widths = [cfg.section_width(s) for s in secs]
     t = cfg.wall_thickness
-    headings = [0]
-    for s in secs[:-1]:
+    options: list[list[int]] = []
+    for s in secs[:-1]:  # one draw per random turn, in route order (the rng stream is fixed)
         if s.turn == "random":
-            options = [1, -1] if rng.random() < 0.5 else [-1, 1]
+            options.append([1, -1] if rng.random() < 0.5 else [-1, 1])
         else:
-            options = [{"left": 1, "right": -1, "straight": 0}[s.turn]]
-        for k, d in enumerate(options):
-            headings.append((headings[-1] + d) % 4)
-            frames = _frames(cfg, headings, widths)
-            if k == len(options) - 1 or not _overlaps(frames, t):
-                break
+            options.append([{"left": 1, "right": -1, "straight": 0}[s.turn]])
+    headings = [0]
+    choice = [0] * len(options)  # index of the option being tried at each junction
+    k = 0  # junction being decided: heading of section k + 1
+    while k < len(options):
+        if choice[k] < len(options[k]):
+            headings.append((headings[-1] + options[k][choice[k]]) % 4)
+            if _overlaps(_frames(cfg, headings, widths), t) is None:
+                k += 1
+                continue
             headings.pop()
+            choice[k] += 1
+            continue
+        choice[k] = 0  # every option at k failed: back up one junction
+        k -= 1
+        if k < 0:
+            break
+        headings.pop()
+        choice[k] += 1
     frames = _frames(cfg, headings, widths)
-    clash = _overlaps(frames, t)
-    if clash:
-        raise UserError(f"facility '{cfg.name}': sections {clash[0]} and {clash[1]} overlap",
+    clash = _overlaps(frames, t) if len(headings) == len(secs) else (0, len(secs) - 1)
+    if k < 0 or clash:
+        pair = clash or (0, len(secs) - 1)
+        raise UserError(f"facility '{cfg.name}': sections {pair[0]} and {pair[1]} overlap "
+                        "for every choice of the random turns",
                         hint="change the turns or lengths of the sections")
     return frames
 

@@ -1,0 +1,933 @@
+"""Fused numba kernels of the CPU 3DGS rasteriser: forward and hand-written backward (III-C).
+
+The same stages and constants as the torch reference (``_project``, ``_sh``,
+``_raster``) and the 3DGS CUDA rasteriser (graphdeco-inria/
+diff-gaussian-rasterization: ``preprocessCUDA`` / ``renderCUDA`` forward,
+``computeCov2DCUDA`` / ``preprocessCUDA`` / ``renderCUDA`` backward; gsplat's
+``fully_fused_projection`` and ``rasterize_to_pixels`` derive the same
+gradients), written as loops:
+
+1. ``project_forward`` (parallel over Gaussians): p = R·μ + t, cull z ≤ 0.2;
+   Σ = R(q)·diag(eˢ)²·R(q)ᵀ; EWA Σ' = J·W·Σ·Wᵀ·Jᵀ + 0.3·I with x/z, y/z clamped
+   to ±1.3·tan(fov/2); conic Σ'⁻¹; radius ceil(3·√λmax); SH colour (degree
+   0–3) + 0.5 clamped at 0; α₀ = sigmoid(o) (× √(det Σ'₀/det Σ') when
+   antialiased).
+2. ``bin_tiles``: counting sort of the depth-ordered visible Gaussians into
+   16 × 16 tiles (each tile's list is then in depth order, ties by index);
+   ``pack_splats`` (parallel over Gaussians) computes the compositing's
+   per-Gaussian constants (footprint level and half height, the e^(−a),
+   e^(−c), e^(−b) steps) once per Gaussian, not once per intersection, in one
+   contiguous row each.
+3. ``composite_forward`` (parallel over tiles): per Gaussian of the tile's list
+   and per pixel of its footprint, α = min(0.99, α₀·exp(power)), skip α < 1/255,
+   stop before T < 1e-4; blends colour, depth and 1.
+4. ``composite_backward`` (parallel over tiles): back to front per pixel,
+   Tᵢ = Tᵢ₊₁/(1 − αᵢ) and the suffix sum Sᵢ = Σⱼ>ᵢ wⱼαⱼTⱼ (wⱼ = cⱼ·∂L/∂C + zⱼ·∂L/∂D),
+   ∂L/∂αᵢ = Tᵢwᵢ − (Sᵢ + T_final·(bg·∂L/∂C − ∂L/∂A))/(1 − αᵢ); then through
+   power to the 2D mean and conic. One gradient row per (tile, Gaussian)
+   intersection, summed per Gaussian serially (same bytes every run).
+5. ``project_backward`` (parallel over Gaussians): conic → Σ' → (J, W, Σ) →
+   (p, q, s) → (μ, q, log s, pose), SH → (coefficients, view direction → μ,
+   camera centre); with ``params`` False (only the pose needs a gradient, as in
+   tracking) the scale, rotation and SH-coefficient stages are skipped.
+
+All arithmetic is float64 (inputs are converted at the ``torch.autograd.Function``
+boundary, outputs converted back), so float32 and float64 maps give the same
+discrete decisions (radius, tiles, skips) as the float64 torch reference.
+
+A pixel is only visited if it lies in the Gaussian's α ≥ 1/255 box: the
+bounding box of the ellipse dᵀΣ'⁻¹d ≤ 2·ln(255·α₀), widened by 0.01 px; every
+pixel outside it has α < 1/255 and would be skipped anyway, so the result is
+the reference's exactly.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+__all__ = [
+    "N_GRAD",
+    "project_forward",
+    "bin_tiles",
+    "pack_splats",
+    "composite_forward",
+    "composite_backward",
+    "reduce_intersections",
+    "project_backward",
+]
+
+NEAR_PLANE = 0.2
+LOW_PASS = 0.3
+FOV_CLAMP = 1.3
+TILE = 16
+ALPHA_MIN = 1.0 / 255.0
+ALPHA_MAX = 0.99
+T_MIN = 1e-4
+BOX_MARGIN = 0.01  # px
+# LLVM may contract a·b + c and reorder the per-Gaussian sums; no inf/nan assumptions
+_FAST = {"contract", "reassoc", "nsz", "arcp"}
+_TINY, _HUGE = 1e-200, 1e200  # range of the product recurrences before an exact restart
+_CHUNK = 256  # Gaussians per parallel work item (scratch arrays reused)
+
+# columns of a Gaussian's 2D gradient row: u, v, conic a, b, c, r, g, b, α₀, z
+N_GRAD = 10
+# columns of a Gaussian's row in the compositing's table (:func:`pack_splats`)
+S_U, S_V, S_A, S_B, S_C, S_OP, S_LEVEL, S_HY, S_QX, S_QY, S_S, S_R, S_G, S_BL, S_Z = range(15)
+N_SPLAT = 16  # one spare column: a row is two 64-byte cache lines
+
+SH_C0 = 0.28209479177387814
+SH_C1 = 0.4886025119029199
+SH_C2_0 = 1.0925484305920792
+SH_C2_1 = -1.0925484305920792
+SH_C2_2 = 0.31539156525252005
+SH_C2_3 = -1.0925484305920792
+SH_C2_4 = 0.5462742152960396
+SH_C3_0 = -0.5900435899266435
+SH_C3_1 = 2.890611442640554
+SH_C3_2 = -0.4570457994644658
+SH_C3_3 = 0.3731763325901154
+SH_C3_4 = -0.4570457994644658
+SH_C3_5 = 1.445305721320277
+SH_C3_6 = -0.5900435899266435
+
+
+# -- per-Gaussian pieces --------------------------------------------------------
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _rotmat(qw, qx, qy, qz, out):
+    """R(q) of a unit quaternion (w, x, y, z) into ``out`` (3, 3)."""
+    out[0, 0] = 1.0 - 2.0 * (qy * qy + qz * qz)
+    out[0, 1] = 2.0 * (qx * qy - qw * qz)
+    out[0, 2] = 2.0 * (qx * qz + qw * qy)
+    out[1, 0] = 2.0 * (qx * qy + qw * qz)
+    out[1, 1] = 1.0 - 2.0 * (qx * qx + qz * qz)
+    out[1, 2] = 2.0 * (qy * qz - qw * qx)
+    out[2, 0] = 2.0 * (qx * qz - qw * qy)
+    out[2, 1] = 2.0 * (qy * qz + qw * qx)
+    out[2, 2] = 1.0 - 2.0 * (qx * qx + qy * qy)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _sh_basis(x, y, z, n_coeffs, out):
+    """Real SH basis (3DGS order and constants) at unit direction (x, y, z)."""
+    out[0] = SH_C0
+    if n_coeffs > 1:
+        out[1] = -SH_C1 * y
+        out[2] = SH_C1 * z
+        out[3] = -SH_C1 * x
+    if n_coeffs > 4:
+        xx, yy, zz = x * x, y * y, z * z
+        out[4] = SH_C2_0 * x * y
+        out[5] = SH_C2_1 * y * z
+        out[6] = SH_C2_2 * (2.0 * zz - xx - yy)
+        out[7] = SH_C2_3 * x * z
+        out[8] = SH_C2_4 * (xx - yy)
+    if n_coeffs > 9:
+        out[9] = SH_C3_0 * y * (3.0 * xx - yy)
+        out[10] = SH_C3_1 * x * y * z
+        out[11] = SH_C3_2 * y * (4.0 * zz - xx - yy)
+        out[12] = SH_C3_3 * z * (2.0 * zz - 3.0 * xx - 3.0 * yy)
+        out[13] = SH_C3_4 * x * (4.0 * zz - xx - yy)
+        out[14] = SH_C3_5 * z * (xx - yy)
+        out[15] = SH_C3_6 * x * (xx - 3.0 * yy)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _sh_basis_grad(x, y, z, n_coeffs, gb):
+    """Σₖ gbₖ·∇Yₖ(x, y, z): the basis gradients weighted by ``gb``, as (gx, gy, gz)."""
+    gx = 0.0
+    gy = 0.0
+    gz = 0.0
+    if n_coeffs > 1:
+        gy += -SH_C1 * gb[1]
+        gz += SH_C1 * gb[2]
+        gx += -SH_C1 * gb[3]
+    if n_coeffs > 4:
+        gx += SH_C2_0 * y * gb[4]
+        gy += SH_C2_0 * x * gb[4]
+        gy += SH_C2_1 * z * gb[5]
+        gz += SH_C2_1 * y * gb[5]
+        gx += -2.0 * SH_C2_2 * x * gb[6]
+        gy += -2.0 * SH_C2_2 * y * gb[6]
+        gz += 4.0 * SH_C2_2 * z * gb[6]
+        gx += SH_C2_3 * z * gb[7]
+        gz += SH_C2_3 * x * gb[7]
+        gx += 2.0 * SH_C2_4 * x * gb[8]
+        gy += -2.0 * SH_C2_4 * y * gb[8]
+    if n_coeffs > 9:
+        xx, yy, zz = x * x, y * y, z * z
+        gx += SH_C3_0 * 6.0 * x * y * gb[9]
+        gy += SH_C3_0 * (3.0 * xx - 3.0 * yy) * gb[9]
+        gx += SH_C3_1 * y * z * gb[10]
+        gy += SH_C3_1 * x * z * gb[10]
+        gz += SH_C3_1 * x * y * gb[10]
+        gx += SH_C3_2 * (-2.0 * x * y) * gb[11]
+        gy += SH_C3_2 * (4.0 * zz - xx - 3.0 * yy) * gb[11]
+        gz += SH_C3_2 * 8.0 * y * z * gb[11]
+        gx += SH_C3_3 * (-6.0 * x * z) * gb[12]
+        gy += SH_C3_3 * (-6.0 * y * z) * gb[12]
+        gz += SH_C3_3 * (6.0 * zz - 3.0 * xx - 3.0 * yy) * gb[12]
+        gx += SH_C3_4 * (4.0 * zz - 3.0 * xx - yy) * gb[13]
+        gy += SH_C3_4 * (-2.0 * x * y) * gb[13]
+        gz += SH_C3_4 * 8.0 * x * z * gb[13]
+        gx += SH_C3_5 * 2.0 * x * z * gb[14]
+        gy += SH_C3_5 * (-2.0 * y * z) * gb[14]
+        gz += SH_C3_5 * (xx - yy) * gb[14]
+        gx += SH_C3_6 * (3.0 * xx - 3.0 * yy) * gb[15]
+        gy += SH_C3_6 * (-6.0 * x * y) * gb[15]
+    return gx, gy, gz
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _camera_point(means, i, view):
+    x = view[0, 0] * means[i, 0] + view[0, 1] * means[i, 1] + view[0, 2] * means[i, 2] + view[0, 3]
+    y = view[1, 0] * means[i, 0] + view[1, 1] * means[i, 1] + view[1, 2] * means[i, 2] + view[1, 3]
+    z = view[2, 0] * means[i, 0] + view[2, 1] * means[i, 1] + view[2, 2] * means[i, 2] + view[2, 3]
+    return x, y, z
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _cov2d(quats, log_scales, i, view, jac, rg, m, t, sigma):
+    """Fill R(q), M = R·diag(s), T = J·W, Σ = M·Mᵀ; return (Σ'₀₀, Σ'₀₁, Σ'₁₁) before the low-pass."""
+    qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
+    qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    _rotmat(qw / qn, qx / qn, qy / qn, qz / qn, rg)
+    for a in range(3):
+        for b in range(3):
+            m[a, b] = rg[a, b] * math.exp(log_scales[i, b])
+    for a in range(3):
+        for b in range(3):
+            sigma[a, b] = m[a, 0] * m[b, 0] + m[a, 1] * m[b, 1] + m[a, 2] * m[b, 2]
+    for r in range(2):
+        for b in range(3):
+            t[r, b] = jac[r, 0] * view[0, b] + jac[r, 1] * view[1, b] + jac[r, 2] * view[2, b]
+    c00 = 0.0
+    c01 = 0.0
+    c11 = 0.0
+    for a in range(3):
+        for b in range(3):
+            c00 += t[0, a] * sigma[a, b] * t[0, b]
+            c01 += t[0, a] * sigma[a, b] * t[1, b]
+            c11 += t[1, a] * sigma[a, b] * t[1, b]
+    return c00, c01, c11
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _jacobian(x, y, z, fx, fy, lim_x, lim_y, jac):
+    """EWA Jacobian at the clamped x/z, y/z; returns (tx, ty, x clamped?, y clamped?)."""
+    tx = x / z
+    ty = y / z
+    cl_x = tx < -lim_x or tx > lim_x
+    cl_y = ty < -lim_y or ty > lim_y
+    tx = min(max(tx, -lim_x), lim_x)
+    ty = min(max(ty, -lim_y), lim_y)
+    jac[0, 0] = fx / z
+    jac[0, 1] = 0.0
+    jac[0, 2] = -fx * tx / z
+    jac[1, 0] = 0.0
+    jac[1, 1] = fy / z
+    jac[1, 2] = -fy * ty / z
+    return tx, ty, cl_x, cl_y
+
+
+# -- 1. projection -------------------------------------------------------------
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def project_forward(
+    means, quats, log_scales, logits, sh, n_coeffs, view, campos,
+    fx, fy, cx, cy, width, height, antialiased,
+    means2d, conics, depths, radii, colours, opacities,
+):  # fmt: skip
+    """Project N Gaussians; fills the output arrays (radius 0 = culled)."""
+    n = means.shape[0]
+    lim_x = FOV_CLAMP * width / (2.0 * fx)
+    lim_y = FOV_CLAMP * height / (2.0 * fy)
+    n_chunks = (n + _CHUNK - 1) // _CHUNK
+    for chunk in prange(n_chunks):
+        jac = np.empty((2, 3))
+        rg = np.empty((3, 3))
+        m = np.empty((3, 3))
+        t = np.empty((2, 3))
+        sigma = np.empty((3, 3))
+        basis = np.empty(16)
+        for i in range(chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK)):
+            _project_one(
+                i, means, quats, log_scales, logits, sh, n_coeffs, view, campos,
+                fx, fy, cx, cy, width, height, antialiased, lim_x, lim_y,
+                means2d, conics, depths, radii, colours, opacities,
+                jac, rg, m, t, sigma, basis,
+            )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _project_one(
+    i, means, quats, log_scales, logits, sh, n_coeffs, view, campos,
+    fx, fy, cx, cy, width, height, antialiased, lim_x, lim_y,
+    means2d, conics, depths, radii, colours, opacities,
+    jac, rg, m, t, sigma, basis,
+):  # fmt: skip
+    if True:
+        radii[i] = 0
+        x, y, z = _camera_point(means, i, view)
+        depths[i] = z
+        if not z > NEAR_PLANE:
+            return
+        _jacobian(x, y, z, fx, fy, lim_x, lim_y, jac)
+        c00, c01, c11 = _cov2d(quats, log_scales, i, view, jac, rg, m, t, sigma)
+        a = c00 + LOW_PASS
+        b = c01
+        c = c11 + LOW_PASS
+        det = a * c - b * b
+        if not det > 0.0:
+            return
+        u = fx * x / z + cx
+        v = fy * y / z + cy
+        mid = 0.5 * (a + c)
+        lam = mid + math.sqrt(max(mid * mid - det, 0.1))
+        r = math.ceil(3.0 * math.sqrt(lam))
+        if not (u + r > -0.5 and u - r < width - 0.5 and v + r > -0.5 and v - r < height - 0.5):
+            return
+        if r <= 0:
+            return
+        radii[i] = r
+        means2d[i, 0] = u
+        means2d[i, 1] = v
+        conics[i, 0] = c / det
+        conics[i, 1] = -b / det
+        conics[i, 2] = a / det
+        op = 1.0 / (1.0 + math.exp(-logits[i]))
+        if antialiased:
+            det0 = c00 * c11 - b * b
+            op *= math.sqrt(max(det0 / det, 0.0) + 1e-30)
+        opacities[i] = op
+        dx = means[i, 0] - campos[0]
+        dy = means[i, 1] - campos[1]
+        dz = means[i, 2] - campos[2]
+        norm = max(math.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
+        _sh_basis(dx / norm, dy / norm, dz / norm, n_coeffs, basis)
+        for ch in range(3):
+            acc = 0.5
+            for k in range(n_coeffs):
+                acc += basis[k] * sh[i, k, ch]
+            colours[i, ch] = max(acc, 0.0)
+
+
+# -- 2. tile binning and depth order ----------------------------------------------
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _tile_rect(u, v, r, width, height):
+    """(tx0, tx1, ty0, ty1) inclusive tiles of the square |p − μ'|∞ ≤ r; tx1 < tx0 if empty."""
+    first_x = max(math.ceil(u - r), 0.0)
+    first_y = max(math.ceil(v - r), 0.0)
+    last_x = min(math.floor(u + r), width - 1.0)
+    last_y = min(math.floor(v + r), height - 1.0)
+    if first_x > width - 1 or first_y > height - 1 or last_x < 0 or last_y < 0 or r <= 0:
+        return 0, -1, 0, -1
+    return (int(first_x // TILE), int(last_x // TILE), int(first_y // TILE), int(last_y // TILE))
+
+
+@njit(cache=True, error_model="numpy")
+def bin_tiles(order, means2d, radii, width, height, tiles_x, tiles_y):
+    """Per-tile lists of Gaussians in ``order`` (depth order) by counting sort.
+
+    Returns (offsets of shape (tiles + 1,), Gaussian ids of shape (M,)).
+    """
+    n_tiles = tiles_x * tiles_y
+    counts = np.zeros(n_tiles + 1, dtype=np.int64)
+    for g in order:
+        tx0, tx1, ty0, ty1 = _tile_rect(means2d[g, 0], means2d[g, 1], radii[g], width, height)
+        for ty in range(ty0, ty1 + 1):
+            for tx in range(tx0, tx1 + 1):
+                counts[ty * tiles_x + tx + 1] += 1
+    offsets = np.cumsum(counts)
+    fill = offsets[:-1].copy()
+    gids = np.empty(offsets[-1], dtype=np.int64)
+    for g in order:
+        tx0, tx1, ty0, ty1 = _tile_rect(means2d[g, 0], means2d[g, 1], radii[g], width, height)
+        for ty in range(ty0, ty1 + 1):
+            for tx in range(tx0, tx1 + 1):
+                t = ty * tiles_x + tx
+                gids[fill[t]] = g
+                fill[t] += 1
+    return offsets, gids
+
+
+# -- 3. compositing --------------------------------------------------------------
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def pack_splats(means2d, conics, colours, opacities, depths, radii):
+    """The per-Gaussian constants of the compositing, one contiguous row of ``N_SPLAT`` each.
+
+    Computed once per Gaussian instead of once per (tile, Gaussian) intersection,
+    and read from one row (two cache lines) instead of five arrays: 2D mean,
+    conic, α₀, the level 2·ln(255·α₀) of the α ≥ 1/255 ellipse dᵀΣ'⁻¹d ≤ level
+    and its half height (negative, so no row is visited, when α₀ < 1/255), the
+    step factors e^(−a), e^(−c), e^(−b) of :func:`_anchor`, colour and depth.
+    """
+    n = means2d.shape[0]
+    splats = np.zeros((n, N_SPLAT))
+    for i in prange(n):
+        if radii[i] <= 0:
+            continue
+        a, b, c = conics[i, 0], conics[i, 1], conics[i, 2]
+        op = opacities[i]
+        level = 0.0
+        hy = -1.0
+        if op >= ALPHA_MIN:
+            level = 2.0 * math.log(op / ALPHA_MIN)
+            hy = math.sqrt(max(level * a / (a * c - b * b), 0.0)) + BOX_MARGIN
+        row = splats[i]
+        row[S_U] = means2d[i, 0]
+        row[S_V] = means2d[i, 1]
+        row[S_A] = a
+        row[S_B] = b
+        row[S_C] = c
+        row[S_OP] = op
+        row[S_LEVEL] = level
+        row[S_HY] = hy
+        row[S_QX] = math.exp(-a)
+        row[S_QY] = math.exp(-c)
+        row[S_S] = math.exp(-b)
+        row[S_R] = colours[i, 0]
+        row[S_G] = colours[i, 1]
+        row[S_BL] = colours[i, 2]
+        row[S_Z] = depths[i]
+    return splats
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _splat_rows(splats, g, y0, y1):
+    """Rows (inclusive, within [y0, y1]) of the Gaussian's α ≥ 1/255 ellipse; ``py1 < py0`` if none."""
+    v, hy = splats[g, S_V], splats[g, S_HY]
+    return max(y0, int(math.ceil(v - hy))), min(y1, int(math.floor(v + hy)))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _row_span(u, dy, a, b, c, level, x0, x1):
+    """Pixels (inclusive, within [x0, x1]) of one row inside the ellipse, widened by BOX_MARGIN.
+
+    a·dx² + 2·b·dy·dx + c·dy² ≤ level with dx = u − px.
+    """
+    bb = b * dy
+    disc = bb * bb - a * (c * dy * dy - level)
+    if disc < 0.0:
+        return 0, -1
+    root = math.sqrt(disc)
+    dx_lo = (-bb - root) / a
+    dx_hi = (-bb + root) / a
+    return (max(x0, int(math.ceil(u - dx_hi - BOX_MARGIN))),
+            min(x1, int(math.floor(u - dx_lo + BOX_MARGIN))))  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _anchor(u, v, px, py, a, b, c, op):
+    """α₀·exp(power) at pixel (px, py) and its ratios to the next column's and next row's.
+
+    power = −½(a·dx² + c·dy²) − b·dx·dy (dx = u − px, dy = v − py) is quadratic,
+    so exp(power) on the pixel grid follows products: one column right,
+    e ← e·rx, rx ← rx·e^(−a), ry ← ry·e^(−b); one row down, e ← e·ry,
+    ry ← ry·e^(−c), rx ← rx·e^(−b). A few products per pixel replace an exp.
+    """
+    dx = u - px
+    dy = v - py
+    power = -0.5 * (a * dx * dx + c * dy * dy) - b * dx * dy
+    return (op * math.exp(power), math.exp(a * dx - 0.5 * a + b * dy),
+            math.exp(c * dy - 0.5 * c + b * dx))  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _move_anchor(ax, px0, py, e, rx, ry, qx, s, u, v, a, b, c, op):
+    """Shift the anchor along its row from column ``ax`` to ``px0``; exact again if out of range."""
+    while ax < px0:
+        e *= rx
+        rx *= qx
+        ry *= s
+        ax += 1
+    while ax > px0:
+        rx /= qx
+        e /= rx
+        ry /= s
+        ax -= 1
+    if not (_TINY < e < _HUGE and _TINY < rx < _HUGE and _TINY < ry < _HUGE):
+        e, rx, ry = _anchor(u, v, px0, py, a, b, c, op)
+    return e, rx, ry
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def composite_forward(
+    offsets, gids, splats, background,
+    tiles_x, width, height, rgb, depth, alpha, t_final, n_used,
+):  # fmt: skip
+    """Front-to-back blending of every tile; fills rgb, depth, alpha, T_final, n_used.
+
+    ``n_used[y, x]`` is one past the last list position blended at the pixel.
+    """
+    n_tiles = offsets.shape[0] - 1
+    for tile in prange(n_tiles):
+        _composite_forward_tile(
+            tile, offsets, gids, splats, background,
+            tiles_x, width, height, rgb, depth, alpha, t_final, n_used,
+        )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _composite_forward_tile(
+    tile, offsets, gids, splats, background,
+    tiles_x, width, height, rgb, depth, alpha, t_final, n_used,
+):  # fmt: skip
+    """One tile of :func:`composite_forward`."""
+    x0 = (tile % tiles_x) * TILE
+    y0 = (tile // tiles_x) * TILE
+    x1 = min(x0 + TILE, width) - 1
+    y1 = min(y0 + TILE, height) - 1
+    n_pix = (x1 - x0 + 1) * (y1 - y0 + 1)
+    trans = np.ones(TILE * TILE)
+    acc = np.zeros((5, TILE * TILE))
+    used = np.zeros(TILE * TILE, dtype=np.int64)
+    done = np.zeros(TILE * TILE, dtype=np.bool_)
+    n_done = 0
+    start, end = offsets[tile], offsets[tile + 1]
+    for k in range(start, end):
+        if n_done == n_pix:
+            break
+        g = gids[k]
+        py0, py1 = _splat_rows(splats, g, y0, y1)
+        u, v = splats[g, S_U], splats[g, S_V]
+        ca, cb, cc = splats[g, S_A], splats[g, S_B], splats[g, S_C]
+        op, level = splats[g, S_OP], splats[g, S_LEVEL]
+        qx, qy, s = splats[g, S_QX], splats[g, S_QY], splats[g, S_S]
+        cr, cg, cbl, z = splats[g, S_R], splats[g, S_G], splats[g, S_BL], splats[g, S_Z]
+        ax = -1
+        e_a = rx = ry = 0.0
+        for py in range(py0, py1 + 1):
+            px0, px1 = _row_span(u, v - py, ca, cb, cc, level, x0, x1)
+            if px1 >= px0:
+                if ax < 0:
+                    e_a, rx, ry = _anchor(u, v, px0, py, ca, cb, cc, op)
+                else:
+                    e_a, rx, ry = _move_anchor(
+                        ax, px0, py, e_a, rx, ry, qx, s, u, v, ca, cb, cc, op
+                    )
+                ax = px0
+                e = e_a
+                r = rx
+                base = (py - y0) * TILE - x0
+                for px in range(px0, px1 + 1):
+                    raw = e
+                    e *= r
+                    r *= qx
+                    p = base + px
+                    if done[p]:
+                        continue
+                    al = min(ALPHA_MAX, raw)
+                    if al < ALPHA_MIN:
+                        continue
+                    t_now = trans[p]
+                    t_next = t_now * (1.0 - al)
+                    if t_next < T_MIN:
+                        done[p] = True
+                        n_done += 1
+                        continue
+                    w = al * t_now
+                    acc[0, p] += w * cr
+                    acc[1, p] += w * cg
+                    acc[2, p] += w * cbl
+                    acc[3, p] += w * z
+                    trans[p] = t_next
+                    used[p] = k - start + 1
+            if ax >= 0:  # the anchor steps one row down
+                e_a *= ry
+                ry *= qy
+                rx *= s
+    for py in range(y0, y1 + 1):
+        for px in range(x0, x1 + 1):
+            p = (py - y0) * TILE + px - x0
+            t = trans[p]
+            for ch in range(3):
+                rgb[py, px, ch] = acc[ch, p] + t * background[ch]
+            depth[py, px] = acc[3, p]
+            alpha[py, px] = 1.0 - t
+            t_final[py, px] = t
+            n_used[py, px] = used[p]
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def composite_backward(
+    offsets, gids, splats, background,
+    tiles_x, width, height, t_final, n_used, g_rgb, g_depth, g_alpha, g_isect, g_bg_tiles,
+):  # fmt: skip
+    """Gradients of the compositing, one row of ``N_GRAD`` per intersection into ``g_isect``."""
+    n_tiles = offsets.shape[0] - 1
+    for tile in prange(n_tiles):
+        _composite_backward_tile(
+            tile, offsets, gids, splats, background,
+            tiles_x, width, height, t_final, n_used, g_rgb, g_depth, g_alpha, g_isect, g_bg_tiles,
+        )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _composite_backward_tile(
+    tile, offsets, gids, splats, background,
+    tiles_x, width, height, t_final, n_used, g_rgb, g_depth, g_alpha, g_isect, g_bg_tiles,
+):  # fmt: skip
+    """One tile of :func:`composite_backward`."""
+    x0 = (tile % tiles_x) * TILE
+    y0 = (tile // tiles_x) * TILE
+    x1 = min(x0 + TILE, width) - 1
+    y1 = min(y0 + TILE, height) - 1
+    start = offsets[tile]
+    trans = np.empty(TILE * TILE)
+    suffix = np.zeros(TILE * TILE)
+    g_tfinal = np.zeros(TILE * TILE)
+    g_pix = np.zeros((4, TILE * TILE))  # ∂L/∂(r, g, b, depth) per pixel
+    used = np.zeros(TILE * TILE, dtype=np.int64)
+    last = 0
+    for py in range(y0, y1 + 1):
+        for px in range(x0, x1 + 1):
+            p = (py - y0) * TILE + px - x0
+            tf = t_final[py, px]
+            trans[p] = tf
+            gbg = 0.0
+            for ch in range(3):
+                gbg += background[ch] * g_rgb[py, px, ch]
+                g_bg_tiles[tile, ch] += tf * g_rgb[py, px, ch]
+                g_pix[ch, p] = g_rgb[py, px, ch]
+            g_pix[3, p] = g_depth[py, px]
+            g_tfinal[p] = tf * (gbg - g_alpha[py, px])
+            used[p] = n_used[py, px]
+            last = max(last, used[p])
+    for k in range(start + last, offsets[tile + 1]):  # never blended here
+        for c in range(N_GRAD):
+            g_isect[k, c] = 0.0
+    for j in range(last - 1, -1, -1):
+        k = start + j
+        g = gids[k]
+        py0, py1 = _splat_rows(splats, g, y0, y1)
+        u, v = splats[g, S_U], splats[g, S_V]
+        ca, cb, cc = splats[g, S_A], splats[g, S_B], splats[g, S_C]
+        op, level = splats[g, S_OP], splats[g, S_LEVEL]
+        qx, qy, s = splats[g, S_QX], splats[g, S_QY], splats[g, S_S]
+        cr, cg, cbl, z = splats[g, S_R], splats[g, S_G], splats[g, S_BL], splats[g, S_Z]
+        s_u = s_v = s_a = s_b = s_c = 0.0
+        s_r = s_g = s_bl = s_op = s_z = 0.0
+        ax = -1
+        e_a = rx = ry = 0.0
+        for py in range(py0, py1 + 1):
+            dy = v - py
+            px0, px1 = _row_span(u, dy, ca, cb, cc, level, x0, x1)
+            if px1 >= px0:
+                if ax < 0:
+                    e_a, rx, ry = _anchor(u, v, px0, py, ca, cb, cc, op)
+                else:
+                    e_a, rx, ry = _move_anchor(
+                        ax, px0, py, e_a, rx, ry, qx, s, u, v, ca, cb, cc, op
+                    )
+                ax = px0
+                e = e_a
+                r = rx
+                base = (py - y0) * TILE - x0
+                for px in range(px0, px1 + 1):
+                    raw = e
+                    e *= r
+                    r *= qx
+                    p = base + px
+                    if j >= used[p]:
+                        continue
+                    al = min(ALPHA_MAX, raw)
+                    if al < ALPHA_MIN:
+                        continue
+                    one_minus = 1.0 - al
+                    t_i = trans[p] / one_minus
+                    trans[p] = t_i
+                    gr, gg, gb, gd = g_pix[0, p], g_pix[1, p], g_pix[2, p], g_pix[3, p]
+                    wt = al * t_i
+                    s_r += wt * gr
+                    s_g += wt * gg
+                    s_bl += wt * gb
+                    s_z += wt * gd
+                    w_i = cr * gr + cg * gg + cbl * gb + z * gd
+                    g_al = t_i * w_i - (suffix[p] + g_tfinal[p]) / one_minus
+                    suffix[p] += w_i * wt
+                    if raw <= ALPHA_MAX:
+                        dx = u - px
+                        s_op += g_al * (raw / op)
+                        g_pow = g_al * al
+                        s_u += -g_pow * (ca * dx + cb * dy)
+                        s_v += -g_pow * (cc * dy + cb * dx)
+                        s_a += -0.5 * g_pow * dx * dx
+                        s_b += -g_pow * dx * dy
+                        s_c += -0.5 * g_pow * dy * dy
+            if ax >= 0:
+                e_a *= ry
+                ry *= qy
+                rx *= s
+        row = g_isect[k]
+        row[0] = s_u
+        row[1] = s_v
+        row[2] = s_a
+        row[3] = s_b
+        row[4] = s_c
+        row[5] = s_r
+        row[6] = s_g
+        row[7] = s_bl
+        row[8] = s_op
+        row[9] = s_z
+
+
+@njit(cache=True, error_model="numpy")
+def reduce_intersections(gids, g_isect, n):
+    """Σ of the intersection rows per Gaussian, in list order (deterministic), (n, N_GRAD)."""
+    out = np.zeros((n, N_GRAD))
+    for k in range(gids.shape[0]):
+        g = gids[k]
+        for c in range(N_GRAD):
+            out[g, c] += g_isect[k, c]
+    return out
+
+
+# -- 5. projection backward -------------------------------------------------------
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def project_backward(
+    means, quats, log_scales, logits, sh, n_coeffs, view, campos,
+    fx, fy, width, height, antialiased, radii, g2d, params,
+    g_means, g_quats, g_log_scales, g_logits, g_sh, g_view_rows, g_campos_rows,
+):  # fmt: skip
+    """Chain the per-Gaussian 2D gradients ``g2d`` (N, N_GRAD) back to the parameters.
+
+    With ``params`` False (tracking: only the pose is optimised) the gradients of
+    the Gaussians' own parameters are left at zero and their stages (Σ → scale
+    and rotation, SH coefficients) skipped; the pose's share is the same.
+
+    ``g_view_rows`` (N, 12) holds each Gaussian's share of ∂L/∂[R | t] (row-major
+    3 × 4), ``g_campos_rows`` (N, 3) of ∂L/∂(camera centre); the caller sums them.
+    """
+    n = means.shape[0]
+    lim_x = FOV_CLAMP * width / (2.0 * fx)
+    lim_y = FOV_CLAMP * height / (2.0 * fy)
+    n_chunks = (n + _CHUNK - 1) // _CHUNK
+    for chunk in prange(n_chunks):
+        scratch = np.empty((8, 3, 3))
+        basis = np.empty(16)
+        g_basis = np.empty(16)
+        for i in range(chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK)):
+            _project_one_backward(
+                i, means, quats, log_scales, logits, sh, n_coeffs, view, campos,
+                fx, fy, antialiased, lim_x, lim_y, radii, g2d, params,
+                g_means, g_quats, g_log_scales, g_logits, g_sh, g_view_rows, g_campos_rows,
+                scratch, basis, g_basis,
+            )  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _quat_backward(quats, i, g_rg, g_quats):
+    """∂L/∂q of R(q/|q|) from ∂L/∂R (``g_rg``) into ``g_quats[i]``."""
+    qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
+    qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    w_, x_, y_, z_ = qw / qn, qx / qn, qy / qn, qz / qn
+    gw = 2.0 * (
+        -z_ * g_rg[0, 1] + y_ * g_rg[0, 2] + z_ * g_rg[1, 0]
+        - x_ * g_rg[1, 2] - y_ * g_rg[2, 0] + x_ * g_rg[2, 1]
+    )  # fmt: skip
+    gqx = 2.0 * (
+        y_ * g_rg[0, 1] + z_ * g_rg[0, 2] + y_ * g_rg[1, 0] - 2.0 * x_ * g_rg[1, 1]
+        - w_ * g_rg[1, 2] + z_ * g_rg[2, 0] + w_ * g_rg[2, 1] - 2.0 * x_ * g_rg[2, 2]
+    )  # fmt: skip
+    gqy = 2.0 * (
+        -2.0 * y_ * g_rg[0, 0] + x_ * g_rg[0, 1] + w_ * g_rg[0, 2] + x_ * g_rg[1, 0]
+        + z_ * g_rg[1, 2] - w_ * g_rg[2, 0] + z_ * g_rg[2, 1] - 2.0 * y_ * g_rg[2, 2]
+    )  # fmt: skip
+    gqz = 2.0 * (
+        -2.0 * z_ * g_rg[0, 0] - w_ * g_rg[0, 1] + x_ * g_rg[0, 2] + w_ * g_rg[1, 0]
+        - 2.0 * z_ * g_rg[1, 1] + y_ * g_rg[1, 2] + x_ * g_rg[2, 0] + y_ * g_rg[2, 1]
+    )  # fmt: skip
+    dot = w_ * gw + x_ * gqx + y_ * gqy + z_ * gqz
+    g_quats[i, 0] = (gw - w_ * dot) / qn
+    g_quats[i, 1] = (gqx - x_ * dot) / qn
+    g_quats[i, 2] = (gqy - y_ * dot) / qn
+    g_quats[i, 3] = (gqz - z_ * dot) / qn
+
+
+@njit(cache=True, error_model="numpy")
+def _project_one_backward(
+    i, means, quats, log_scales, logits, sh, n_coeffs, view, campos,
+    fx, fy, antialiased, lim_x, lim_y, radii, g2d, params,
+    g_means, g_quats, g_log_scales, g_logits, g_sh, g_view_rows, g_campos_rows,
+    scratch, basis, g_basis,
+):  # fmt: skip
+    if True:
+        for c in range(3):
+            g_means[i, c] = 0.0
+            g_log_scales[i, c] = 0.0
+            g_campos_rows[i, c] = 0.0
+        for c in range(4):
+            g_quats[i, c] = 0.0
+        for c in range(12):
+            g_view_rows[i, c] = 0.0
+        g_logits[i] = 0.0
+        for k in range(sh.shape[1]):
+            for c in range(3):
+                g_sh[i, k, c] = 0.0
+        if radii[i] <= 0:
+            return
+        x, y, z = _camera_point(means, i, view)
+        jac = scratch[0, :2]
+        rg = scratch[1]
+        m = scratch[2]
+        t = scratch[3, :2]
+        sigma = scratch[4]
+        tx, ty, cl_x, cl_y = _jacobian(x, y, z, fx, fy, lim_x, lim_y, jac)
+        c00, c01, c11 = _cov2d(quats, log_scales, i, view, jac, rg, m, t, sigma)
+        a = c00 + LOW_PASS
+        b = c01
+        c = c11 + LOW_PASS
+        det = a * c - b * b
+        gu, gv, g_ca, g_cb, g_cc = g2d[i, 0], g2d[i, 1], g2d[i, 2], g2d[i, 3], g2d[i, 4]
+        g_op, g_z = g2d[i, 8], g2d[i, 9]
+
+        # opacity: α₀ = sigmoid(o) [· comp]
+        sig = 1.0 / (1.0 + math.exp(-logits[i]))
+        g_sig = g_op
+        g_comp = 0.0
+        det0 = c00 * c11 - b * b
+        ratio = det0 / det
+        comp = math.sqrt(max(ratio, 0.0) + 1e-30)
+        if antialiased:
+            g_sig = g_op * comp
+            g_comp = g_op * sig
+        g_logits[i] = g_sig * sig * (1.0 - sig)
+
+        # conic (c/det, −b/det, a/det) → (a, b, c)
+        d2 = det * det
+        g_a = g_ca * (-c * c / d2) + g_cb * (b * c / d2) + g_cc * (1.0 / det - a * c / d2)
+        g_b = (
+            g_ca * (2.0 * b * c / d2)
+            + g_cb * (-1.0 / det - 2.0 * b * b / d2)
+            + g_cc * (2.0 * a * b / d2)
+        )
+        g_c = g_ca * (1.0 / det - c * a / d2) + g_cb * (b * a / d2) + g_cc * (-a * a / d2)
+        if antialiased and ratio >= 0.0:
+            g_ratio = g_comp * 0.5 / comp
+            g_det0 = g_ratio / det
+            g_det = -g_ratio * det0 / d2
+            g_a += g_det0 * c11 + g_det * c
+            g_c += g_det0 * c00 + g_det * a
+            g_b += -2.0 * b * (g_det0 + g_det)
+
+        # Σ'₀ = T·Σ·Tᵀ: G = [[g_a, g_b/2], [g_b/2, g_c]], ∂Σ = TᵀGT, ∂T = 2·G·T·Σ
+        g00, g01, g11 = g_a, 0.5 * g_b, g_c
+        gt = scratch[5, :2]
+        ts = scratch[6, :2]  # T·Σ
+        for r in range(2):
+            for q in range(3):
+                ts[r, q] = t[r, 0] * sigma[0, q] + t[r, 1] * sigma[1, q] + t[r, 2] * sigma[2, q]
+        for q in range(3):
+            gt[0, q] = 2.0 * (g00 * ts[0, q] + g01 * ts[1, q])
+            gt[1, q] = 2.0 * (g01 * ts[0, q] + g11 * ts[1, q])
+        g_sigma = scratch[7]
+        for p_ in range(3 if params else 0):
+            for q in range(3):
+                g_sigma[p_, q] = (
+                    g00 * t[0, p_] * t[0, q]
+                    + g01 * (t[0, p_] * t[1, q] + t[1, p_] * t[0, q])
+                    + g11 * t[1, p_] * t[1, q]
+                )
+        # T = J·W: ∂J = ∂T·Wᵀ, ∂W += Jᵀ·∂T
+        gj00 = gt[0, 0] * view[0, 0] + gt[0, 1] * view[0, 1] + gt[0, 2] * view[0, 2]
+        gj02 = gt[0, 0] * view[2, 0] + gt[0, 1] * view[2, 1] + gt[0, 2] * view[2, 2]
+        gj11 = gt[1, 0] * view[1, 0] + gt[1, 1] * view[1, 1] + gt[1, 2] * view[1, 2]
+        gj12 = gt[1, 0] * view[2, 0] + gt[1, 1] * view[2, 1] + gt[1, 2] * view[2, 2]
+        for p_ in range(3):
+            for q in range(3):
+                g_view_rows[i, 4 * p_ + q] += jac[0, p_] * gt[0, q] + jac[1, p_] * gt[1, q]
+        # J(x, y, z) with tx, ty = clamp(x/z), clamp(y/z)
+        zi = 1.0 / z
+        gx = 0.0
+        gy = 0.0
+        gz = g_z
+        gz += -fx * zi * zi * gj00 + fx * tx * zi * zi * gj02
+        gz += -fy * zi * zi * gj11 + fy * ty * zi * zi * gj12
+        g_tx = -fx * zi * gj02
+        g_ty = -fy * zi * gj12
+        if not cl_x:
+            gx += g_tx * zi
+            gz += -g_tx * x * zi * zi
+        if not cl_y:
+            gy += g_ty * zi
+            gz += -g_ty * y * zi * zi
+        # (u, v) = (fx·x/z + cx, fy·y/z + cy)
+        gx += gu * fx * zi
+        gy += gv * fy * zi
+        gz += -(gu * fx * x + gv * fy * y) * zi * zi
+        # p = W·μ + t
+        for q in range(3):
+            g_means[i, q] += view[0, q] * gx + view[1, q] * gy + view[2, q] * gz
+        for q in range(3):
+            g_view_rows[i, q] += gx * means[i, q]
+            g_view_rows[i, 4 + q] += gy * means[i, q]
+            g_view_rows[i, 8 + q] += gz * means[i, q]
+        g_view_rows[i, 3] += gx
+        g_view_rows[i, 7] += gy
+        g_view_rows[i, 11] += gz
+
+        # Σ = M·Mᵀ, M = R(q)·diag(s): ∂M = 2·∂Σ·M
+        g_rg = scratch[5]  # gt is no longer needed
+        for p_ in range(3 if params else 0):
+            for q in range(3):
+                gm = 2.0 * (
+                    g_sigma[p_, 0] * m[0, q] + g_sigma[p_, 1] * m[1, q] + g_sigma[p_, 2] * m[2, q]
+                )
+                s_q = math.exp(log_scales[i, q])
+                g_rg[p_, q] = gm * s_q
+                g_log_scales[i, q] += gm * rg[p_, q] * s_q
+        if params:
+            _quat_backward(quats, i, g_rg, g_quats)
+
+        # colour = max(Σₖ Yₖ(d/|d|)·shₖ + 0.5, 0), d = μ − camera centre
+        dx = means[i, 0] - campos[0]
+        dy = means[i, 1] - campos[1]
+        dz = means[i, 2] - campos[2]
+        norm_raw = math.sqrt(dx * dx + dy * dy + dz * dz)
+        norm = max(norm_raw, 1e-12)
+        ux, uy, uz = dx / norm, dy / norm, dz / norm
+        _sh_basis(ux, uy, uz, n_coeffs, basis)
+        g_col = scratch[6, 2]
+        for ch in range(3):
+            acc = 0.5
+            for k in range(n_coeffs):
+                acc += basis[k] * sh[i, k, ch]
+            g_col[ch] = g2d[i, 5 + ch] if acc >= 0.0 else 0.0
+        for k in range(n_coeffs):
+            g_basis[k] = 0.0
+            for ch in range(3):
+                if params:
+                    g_sh[i, k, ch] = basis[k] * g_col[ch]
+                g_basis[k] += sh[i, k, ch] * g_col[ch]
+        gux, guy, guz = _sh_basis_grad(ux, uy, uz, n_coeffs, g_basis)
+        if norm_raw > 1e-12:
+            dotu = ux * gux + uy * guy + uz * guz
+            gdx = (gux - ux * dotu) / norm
+            gdy = (guy - uy * dotu) / norm
+            gdz = (guz - uz * dotu) / norm
+        else:
+            gdx, gdy, gdz = gux / norm, guy / norm, guz / norm
+        g_means[i, 0] += gdx
+        g_means[i, 1] += gdy
+        g_means[i, 2] += gdz
+        g_campos_rows[i, 0] = -gdx
+        g_campos_rows[i, 1] = -gdy
+        g_campos_rows[i, 2] = -gdz
+
+
+def set_threads(n: int) -> None:
+    """Use ``n`` numba threads (at most what numba was started with)."""
+    numba.set_num_threads(max(1, min(n, numba.config.NUMBA_NUM_THREADS)))

@@ -1,0 +1,244 @@
+"""The fused CPU kernels (``render(..., backend="cpu")``) against the torch reference.
+
+The float32 kernel's outputs are held to the torch reference (``backend="torch"``)
+evaluated in float64 on the same float32 values: rgb, depth and alpha within
+1e-5, every gradient within 1e-4 of the largest reference gradient of its tensor.
+Scenes: hypothesis-drawn random ones, and built ones (a wall, a pillar in
+front of a wall, Gaussians behind / at / straddling the near plane and centred
+on tile borders). The reference itself passes ``torch.autograd.gradcheck`` in
+float64, and so does the kernel's hand-written backward (finite differences).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sim.splat import Camera, GaussianMap, render, se3_exp
+from sim.splat._sh import rgb_to_sh_dc
+
+torch.set_num_threads(1)
+W, H = 40, 36  # 3 × 3 tiles, partial at the right and bottom
+F = 30.0
+NAMES = ["means", "quats", "log_scales", "opacity_logits", "sh", "pose"]
+
+
+def _camera(pose: torch.Tensor, w: int = W, h: int = H) -> Camera:
+    return Camera(fx=F, fy=F, cx=(w - 1) / 2, cy=(h - 1) / 2, width=w, height=h,
+                  world_to_camera=pose)  # fmt: skip
+
+
+def _pose(seed: int, dtype=torch.float64) -> torch.Tensor:
+    g = torch.Generator().manual_seed(100 + seed)
+    tw = 0.05 * torch.randn(6, generator=g, dtype=torch.float64)
+    return se3_exp(tw[:3], tw[3:]).to(dtype)
+
+
+def _random_scene(seed: int, n: int) -> GaussianMap:
+    g = torch.Generator().manual_seed(seed)
+    f64 = torch.float64
+    means = torch.randn(n, 3, generator=g, dtype=f64) * torch.tensor([0.6, 0.5, 0.6], dtype=f64)
+    means[:, 2] += 2.5
+    return GaussianMap(
+        means=means,
+        quats=torch.randn(n, 4, generator=g, dtype=f64),
+        log_scales=torch.log(0.03 + 0.15 * torch.rand(n, 3, generator=g, dtype=f64)),
+        opacity_logits=2.0 * torch.randn(n, generator=g, dtype=f64),
+        sh=0.4 * torch.randn(n, 16, 3, generator=g, dtype=f64),
+    )
+
+
+def _weights(w: int, h: int):
+    g = torch.Generator().manual_seed(7)
+    return torch.rand(h, w, 3, generator=g), torch.rand(h, w, generator=g)
+
+
+def _loss(out, wr, wd):
+    return (wr * out.rgb).sum() + 0.1 * (wd * out.depth).sum() + (wd * out.alpha).sum()
+
+
+def _assert_kernel_matches_reference(gmap: GaussianMap, pose: torch.Tensor, *, w=W, h=H,
+                                     mode="classic", background=(0.1, 0.2, 0.3)):  # fmt: skip
+    """float32 "cpu" backend vs float64 "torch" backend on the same (float32) values."""
+    g32 = GaussianMap(**{k: v.to(torch.float32) for k, v in gmap.parameters().items()})
+    g32 = g32.detached(requires_grad=True)
+    g64 = GaussianMap(**{k: v.to(torch.float64) for k, v in g32.parameters().items()})
+    g64 = g64.detached(requires_grad=True)
+    p32 = pose.to(torch.float32).detach().requires_grad_(True)
+    p64 = p32.detach().to(torch.float64).requires_grad_(True)
+    bg = torch.tensor(background, dtype=torch.float32)
+    fast = render(g32, _camera(p32, w, h), background=bg, mode=mode, backend="cpu")
+    ref = render(g64, _camera(p64, w, h), background=bg.double(), mode=mode, backend="torch")
+    assert fast.rgb.dtype == torch.float32
+    for name in ("rgb", "depth", "alpha"):
+        a, b = getattr(fast, name).detach().double(), getattr(ref, name).detach()
+        np.testing.assert_allclose(a.numpy(), b.numpy(), rtol=0, atol=1e-5, err_msg=name)
+    np.testing.assert_array_equal(fast.radii.numpy(), ref.radii.numpy())
+    np.testing.assert_array_equal(fast.visible.numpy(), ref.visible.numpy())
+    wr, wd = _weights(w, h)
+    g_fast = torch.autograd.grad(_loss(fast, wr, wd), [*g32.parameters().values(), p32])
+    g_ref = torch.autograd.grad(_loss(ref, wr.double(), wd.double()),
+                                [*g64.parameters().values(), p64])  # fmt: skip
+    for name, a, b in zip(NAMES, g_fast, g_ref):
+        scale = float(b.abs().max())
+        err = float((a.double() - b).abs().max())
+        assert err <= 1e-4 * scale + 1e-9, f"{name}: max error {err:.3g} vs max |grad| {scale:.3g}"
+    return fast, ref
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 40),
+       mode=st.sampled_from(["classic", "antialiased"]))  # fmt: skip
+def test_float32_kernel_matches_the_reference_on_random_scenes(seed, n, mode):
+    _assert_kernel_matches_reference(_random_scene(seed, n), _pose(seed), mode=mode)
+
+
+def _grid_map(points: np.ndarray, colours: np.ndarray, sigma: float, opacity: float,
+              normal_axis: int | None = None) -> GaussianMap:  # fmt: skip
+    f64 = torch.float64
+    gm = GaussianMap.from_points(torch.tensor(points, dtype=f64), torch.tensor(colours, dtype=f64),
+                                 scales=sigma, opacity=opacity)  # fmt: skip
+    if normal_axis is not None:  # flat discs: thin along the surface normal
+        ls = gm.log_scales.clone()
+        ls[:, normal_axis] = np.log(sigma / 10)
+        gm = GaussianMap(**{**gm.parameters(), "log_scales": ls})
+    return gm
+
+
+def _wall(z: float, step: float, sigma: float, seed: int) -> GaussianMap:
+    rng = np.random.default_rng(seed)
+    xs, ys = np.meshgrid(np.arange(-1.8, 1.8, step), np.arange(-1.6, 1.6, step))
+    pts = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, z)])
+    pts += rng.normal(0.0, 0.01, pts.shape)
+    return _grid_map(pts, rng.uniform(0.1, 0.9, pts.shape), sigma, 0.9, normal_axis=2)
+
+
+def test_wall_of_opaque_discs():
+    # overlapping discs saturate every pixel: the T < 1e-4 stop decides most pixels
+    gm = _wall(2.0, 0.06, 0.05, seed=1)
+    fast, _ = _assert_kernel_matches_reference(gm, _pose(3))
+    inner = fast.alpha.detach()[2:-2, 2:-2]
+    assert float(inner.min()) > 0.99 and float((inner > 0.999).double().mean()) > 0.9
+    assert float(fast.alpha.detach().max()) <= 1 - 1e-4 + 1e-7  # stopped before T < 1e-4
+
+
+def test_pillar_in_front_of_a_wall():
+    rng = np.random.default_rng(2)
+    angle = rng.uniform(0, 2 * np.pi, 150)
+    height = rng.uniform(-1.0, 1.0, 150)
+    pillar = np.column_stack([0.3 * np.cos(angle) + 0.2, height, 0.3 * np.sin(angle) + 2.0])
+    gm = _wall(3.5, 0.12, 0.08, seed=3).concat(
+        _grid_map(pillar, rng.uniform(0, 1, pillar.shape), 0.04, 0.7)
+    )
+    fast, _ = _assert_kernel_matches_reference(gm, _pose(4), w=48, h=40)
+    assert float(fast.depth.detach().max()) > 3.0  # the wall shows beside the pillar
+
+
+def test_near_plane_and_tile_borders():
+    # means behind the camera, behind / at / just past the 0.2 m near plane, large ones
+    # straddling it, and means projecting exactly onto tile borders and pixel centres
+    z_near = [-0.5, 0.1, 0.2, 0.2001, 0.25, 0.3]
+    near = [[0.01 * i, -0.01 * i, z] for i, z in enumerate(z_near)]
+    borders = []
+    for u in (15.0, 15.5, 16.0, 31.5, 32.0):
+        for v in (15.5, 16.0, 31.0):
+            z = 2.0 + 0.1 * len(borders) % 0.7
+            borders.append([(u - (W - 1) / 2) / F * z, (v - (H - 1) / 2) / F * z, z])
+    pts = np.array(near + borders)
+    rng = np.random.default_rng(5)
+    gm = _grid_map(pts, rng.uniform(0, 1, pts.shape), 0.05, 0.6)
+    ls = gm.log_scales.clone()
+    ls[: len(near)] = np.log(0.3)  # large: straddle the near plane, cover many tiles
+    gm = GaussianMap(**{**gm.parameters(), "log_scales": ls})
+    fast, ref = _assert_kernel_matches_reference(gm, torch.eye(4, dtype=torch.float64))
+    culled = ~fast.visible[:2]  # z = -0.5, 0.1 (0.2 rounds up to 0.2000000030 in float32)
+    assert bool(culled.all()) and bool(fast.visible[3:].any())
+
+
+def test_same_inputs_give_the_same_bytes():
+    gm = _random_scene(11, 30).detached(requires_grad=True)
+    cam = _camera(_pose(11))
+    a = render(gm, cam)
+    grads_a = torch.autograd.grad(a.rgb.sum() + a.depth.sum(), [gm.means, gm.sh])
+    b = render(gm, cam)
+    grads_b = torch.autograd.grad(b.rgb.sum() + b.depth.sum(), [gm.means, gm.sh])
+    assert torch.equal(a.rgb, b.rgb) and torch.equal(a.depth, b.depth)
+    assert all(torch.equal(x, y) for x, y in zip(grads_a, grads_b))
+
+
+def _tiny_scene() -> tuple[GaussianMap, torch.Tensor]:
+    """Three Gaussians on a 20 × 18 image; seed chosen away from the 1/255, 0.99 and tile edges."""
+    gm = _random_scene(3, 3)
+    means = gm.means.clone()
+    means[:, 2] = torch.tensor([2.0, 2.4, 2.8], dtype=torch.float64)
+    means[:, :2] *= 0.3
+    gm = GaussianMap(**{**gm.parameters(), "means": means})
+    return gm, _pose(5)
+
+
+def _gradcheck(backend: str) -> None:
+    gm, pose = _tiny_scene()
+    w, h = 20, 18
+    g = torch.Generator().manual_seed(9)
+    wr = torch.rand(h, w, 3, generator=g, dtype=torch.float64)
+    wd = torch.rand(h, w, generator=g, dtype=torch.float64)
+    bg = torch.tensor([0.2, 0.1, 0.3], dtype=torch.float64)
+
+    def f(means, quats, log_scales, logits, sh, view):
+        out = render(GaussianMap(means, quats, log_scales, logits, sh), _camera(view, w, h),
+                     background=bg, backend=backend)  # fmt: skip
+        return (wr * out.rgb).sum(), (wd * out.depth).sum(), (wd * out.alpha).sum()
+
+    inputs = [t.detach().clone().requires_grad_(True) for t in (*gm.parameters().values(), pose)]
+    assert torch.autograd.gradcheck(f, inputs, eps=1e-6, atol=1e-5, rtol=1e-4, fast_mode=True)
+
+
+def test_gradcheck_of_the_torch_reference_in_float64():
+    _gradcheck("torch")
+
+
+def test_kernel_gradients_match_finite_differences():
+    _gradcheck("cpu")
+
+
+def test_backend_choice_is_checked():
+    gm = _random_scene(0, 2)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        render(gm, _camera(torch.eye(4, dtype=torch.float64)), backend="cuda")
+    from sim.splat._gsplat import gsplat_available
+
+    if not gsplat_available():
+        with pytest.raises(RuntimeError, match="needs a CUDA device and the gsplat package"):
+            render(gm, _camera(torch.eye(4, dtype=torch.float64)), backend="gsplat")
+
+
+def test_sh_colour_of_the_kernel_is_the_dc_colour_plus_view_terms():
+    # a single Gaussian with only the DC term shows exactly its colour at the centre
+    gm = GaussianMap.from_points(torch.tensor([[0.0, 0.0, 2.0]]), torch.tensor([[0.2, 0.5, 0.8]]),
+                                 scales=0.1, opacity=0.98)  # fmt: skip
+    out = render(gm, _camera(torch.eye(4)))
+    centre = out.rgb[17, 19].double() / out.alpha[17, 19].double()
+    np.testing.assert_allclose(centre.numpy(), [0.2, 0.5, 0.8], rtol=1e-6)
+    np.testing.assert_allclose(float(rgb_to_sh_dc(torch.tensor(0.5))), 0.0)
+
+
+@pytest.mark.parametrize("mode", ["classic", "antialiased"])
+def test_pose_only_gradient_matches_the_reference(mode):
+    # tracking's case: the map is fixed and only the pose asks for a gradient, so the
+    # kernel skips the map's own gradients; the pose's must still be the reference's
+    scene = _random_scene(5, 40).parameters()
+    g32 = GaussianMap(**{k: v.to(torch.float32) for k, v in scene.items()})
+    g64 = GaussianMap(**{k: v.to(torch.float64) for k, v in g32.parameters().items()})
+    p32 = _pose(5, torch.float32).requires_grad_(True)
+    p64 = p32.detach().to(torch.float64).requires_grad_(True)
+    bg = torch.tensor((0.1, 0.2, 0.3))
+    wr, wd = _weights(W, H)
+    fast = render(g32, _camera(p32), background=bg, mode=mode, backend="cpu")
+    ref = render(g64, _camera(p64), background=bg.double(), mode=mode, backend="torch")
+    (a,) = torch.autograd.grad(_loss(fast, wr, wd), [p32])
+    (b,) = torch.autograd.grad(_loss(ref, wr.double(), wd.double()), [p64])
+    scale, err = float(b.abs().max()), float((a.double() - b).abs().max())
+    assert scale > 0.0 and err <= 1e-4 * scale + 1e-9, f"max error {err:.3g} vs {scale:.3g}"

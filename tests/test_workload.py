@@ -1,0 +1,211 @@
+"""Workload from events (sim.physio.demands, sim.physio.workload) on hand-built trial logs.
+
+Each test builds a log whose demand it knows by construction (a speed, a
+clearance, a wall on one side, a number of command reversals) and checks the
+channel against that number; the mechanism tests remove one cause and check
+that only the statistic it drives changes. A modality label alone must change
+nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from nirsflow.io.trial_log import (
+    CommandStream,
+    HapticsStream,
+    StateStream,
+    TrialLog,
+    ViewpointStream,
+)
+from sim.physio.config import DemandConfig, WorkloadConfig
+from sim.physio.demands import RESOURCES, demands_from_counts, demands_from_log
+from sim.physio.workload import draw_participant, recruitment, trial_workload
+
+HZ = 10.0
+
+
+def make_log(*, speed=0.5, clearance=0.5, delay=0.5, duration=60.0, modality="egocentric",
+             sector_clear=None, viewpoint=None, cam_yaw=0.0, reversals=0, suit=False,
+             intensity=None, stall=False, closing=None, heading=0.0) -> TrialLog:
+    n = int(duration * 90)
+    t = 30.0 + np.arange(n) / 90.0
+    direction = np.array([math.cos(heading), math.sin(heading), 0.0])
+    v = 0.0 if stall else speed
+    pos = (t - t[0])[:, None] * v * direction[None, :]
+    q = np.tile([0.0, 0.0, math.sin(heading / 2), math.cos(heading / 2)], (n, 1))
+    clear = np.full(n, clearance)
+    if closing is not None:  # approach a wall at `closing` m/s from `clearance`
+        clear = np.maximum(clearance - closing * (t - t[0]), 0.05)
+    state = StateStream(t, pos, q, np.tile(v * direction, (n, 1)), np.zeros((n, 3)),
+                        np.zeros(n, bool), clear)
+    issued = np.zeros((n, 4))
+    issued[:, 0] = 0.6
+    if reversals:
+        edges = np.linspace(0, n, reversals + 2).astype(int)
+        for k in range(reversals + 1):
+            issued[edges[k]:edges[k + 1], 3] = 0.5 * (-1) ** k
+    cmd = CommandStream(t, issued, issued)
+    sc = np.ones((n, 8)) if sector_clear is None else np.tile(sector_clear, (n, 1))
+    inten = np.zeros((n, 8)) if intensity is None else intensity
+    hap = HapticsStream(t, sc, inten)
+    if viewpoint is None:
+        vp = ViewpointStream(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)), np.zeros(0))
+    else:
+        cq = np.tile([0.0, 0.0, math.sin(cam_yaw / 2), math.cos(cam_yaw / 2)], (n, 1))
+        vp = ViewpointStream(t, pos + np.asarray(viewpoint)[None, :], cq, np.zeros(n))
+    centre = np.stack([np.linspace(0, 100, 201) * direction[0],
+                       np.linspace(0, 100, 201) * direction[1], np.zeros(201)], axis=1)
+    trial = {"modality": modality, "delay": delay, "delay_split": {"control": delay / 2,
+             "telemetry": delay / 2}, "traits": {"reaction_time_s": 0.3},
+             "station": {"modality": modality, "haptic_suit": suit}}
+    sync = pd.DataFrame({"t": [t[0]], "event": ["trial_start"], "detail": [""]})
+    return TrialLog(Path("x.mcap"), trial, {"centerline": centre, "target": None}, state, cmd,
+                    hap, vp, sync, False)
+
+
+CFG = DemandConfig()
+
+
+def mean_of(log, key):
+    return demands_from_log(log, CFG, sfreq=HZ).mean()[key]
+
+
+def test_unseen_travel_is_speed_times_loop_latency():
+    for speed, delay in ((0.5, 1.0), (0.3, 0.2), (0.8, 0.0)):
+        got = mean_of(make_log(speed=speed, delay=delay), "spatial_wm")
+        assert got == pytest.approx(speed * delay / CFG.wm_ref_m, rel=1e-6)
+
+
+def test_steering_index_rate_is_speed_over_width():
+    got = demands_from_log(make_log(speed=0.6, clearance=0.4), CFG, sfreq=HZ)
+    assert got.channels["visual_spatial"][5:].mean() == pytest.approx(
+        0.6 / (2 * 0.4) / CFG.steer_rate_ref_per_s, rel=1e-6)
+
+
+def test_hidden_margin_counts_only_when_the_view_does_not_show_it():
+    left_wall = np.ones(8)
+    left_wall[1] = 0.2  # sector "left": 0.8 near
+    near = (CFG.near_m - 0.2) / CFG.near_m
+    ego = mean_of(make_log(sector_clear=left_wall), "visual_spatial")
+    open_ego = mean_of(make_log(), "visual_spatial")
+    assert ego - open_ego == pytest.approx(CFG.hidden_margin_weight * near, rel=1e-6)
+    # a DAVS camera on the left of the vehicle, level, looking along the heading: it sees
+    # the left margin, no rotation between view and vehicle
+    davs = mean_of(make_log(sector_clear=left_wall, viewpoint=(0.0, 2.0, 0.0)), "visual_spatial")
+    open_davs = mean_of(make_log(viewpoint=(0.0, 2.0, 0.0)), "visual_spatial")
+    assert davs == pytest.approx(open_davs, rel=1e-9)
+    # the same camera on the right hides it
+    right = mean_of(make_log(sector_clear=left_wall, viewpoint=(0.0, -2.0, 0.0)),
+                    "visual_spatial")
+    assert right - open_davs == pytest.approx(CFG.hidden_margin_weight * near, rel=1e-6)
+
+
+def test_mental_rotation_costs_the_davs_view():
+    base = mean_of(make_log(viewpoint=(-2.0, 0.0, 1.0), cam_yaw=0.0), "visual_spatial")
+    turned = mean_of(make_log(viewpoint=(-2.0, 0.0, 1.0), cam_yaw=math.pi / 2), "visual_spatial")
+    assert turned - base == pytest.approx(CFG.rotation_weight * 0.5, rel=1e-6)
+
+
+def test_decisions_count_reversals_and_transitions():
+    k = 6
+    d = demands_from_log(make_log(reversals=k, duration=120.0), CFG, sfreq=HZ)
+    # the smoothed rate integrates to the number of events (k reversals, the smoother's
+    # tail after the last one lost): ∫ rate dt ≈ k
+    events = d.channels["decision"].sum() / HZ * CFG.decision_ref_per_s
+    assert events == pytest.approx(k, abs=0.6)
+    none = demands_from_log(make_log(reversals=0), CFG, sfreq=HZ).channels["decision"]
+    assert none.max() == 0.0
+
+
+def test_tactile_only_when_the_suit_is_on():
+    n = 60 * 90
+    inten = np.zeros((n, 8))
+    inten[1000:1500, 1] = 0.8
+    inten[3000:3300, 4] = 0.8
+    off = mean_of(make_log(intensity=inten, suit=False), "tactile")
+    on = demands_from_log(make_log(intensity=inten, suit=True), CFG, sfreq=HZ)
+    assert off == 0.0
+    onsets = (on.channels["tactile"] - CFG.tactile_intensity_weight
+              * np.interp(on.t, 30.0 + np.arange(n) / 90.0, inten.max(axis=1)))
+    assert onsets.sum() / HZ * CFG.cue_ref_per_s == pytest.approx(2.0, abs=0.3)
+
+
+def test_time_pressure_when_contact_comes_before_the_loop_can_answer():
+    # closing at 0.5 m/s from 1.5 m: time to contact drops below loop + RT = 1.3 s at 0.65 m
+    d = demands_from_log(make_log(clearance=1.5, closing=0.5, delay=1.0, duration=10.0), CFG,
+                         sfreq=HZ)
+    p = d.channels["time_pressure"]
+    t0 = d.t - d.t[0]
+    assert p[(t0 > 0.5) & (t0 < 1.0)].max() < 0.05  # TTC ≈ 2.5 s
+    # TTC = (1.5 − 0.5 t) / 0.5; pressure = σ((loop 1.0 + RT 0.3 − TTC) / width)
+    sel = (t0 > 0.6) & (t0 < 2.6)
+    ttc = (1.5 - 0.5 * t0[sel]) / 0.5
+    ref = 1.0 / (1.0 + np.exp(-(1.3 - ttc) / CFG.pressure_width_s))
+    np.testing.assert_allclose(p[sel], ref, atol=0.02)
+    assert p[(t0 > 2.3) & (t0 < 2.6)].min() > 0.9  # TTC ≤ 0.7 s
+    assert mean_of(make_log(), "time_pressure") < 1e-3  # no approach
+
+
+def test_a_modality_label_alone_changes_nothing():
+    wall = np.ones(8)
+    wall[[1, 4]] = 0.3
+    a = demands_from_log(make_log(modality="egocentric", sector_clear=wall), CFG, sfreq=HZ)
+    for label in ("haptic", "exocentric"):
+        b = demands_from_log(make_log(modality=label, sector_clear=wall), CFG, sfreq=HZ)
+        for r in RESOURCES:
+            np.testing.assert_array_equal(a.channels[r], b.channels[r])
+    wl = WorkloadConfig()
+    person = draw_participant(np.random.default_rng(0), wl)
+    wa = trial_workload(a, person, wl, modality="egocentric", delay_s=0.5)
+    wb = trial_workload(a, person, wl, modality="exocentric", delay_s=0.5)
+    np.testing.assert_array_equal(wa.roi_recruitment["APFC"], wb.roi_recruitment["APFC"])
+
+
+def test_counts_fallback_has_no_modality_term():
+    kw = dict(delay_s=0.5, n_corrections=20, n_near_misses=2, collision_rate_pct=0.1, cfg=CFG,
+              sfreq=HZ)
+    a = demands_from_counts(10.0, 60.0, **kw)
+    assert a.mean()["spatial_wm"] == pytest.approx(CFG.nominal_speed_m_s * 0.5 / CFG.wm_ref_m)
+    assert a.mean()["decision"] == pytest.approx(20 / 60.0 / CFG.decision_ref_per_s)
+
+
+def test_conflict_term_follows_wickens_matrix():
+    wl = WorkloadConfig(trial_demand_sd=0.0, roi_resource_sd=0.0)
+    person = draw_participant(np.random.default_rng(0), wl)
+    d = demands_from_log(make_log(speed=0.5, delay=1.0), CFG, sfreq=HZ)
+    w = trial_workload(d, person, wl)
+    x = d.mean()
+    m = wl.roi_resources["APFC"]
+    expected = (wl.base_demand + sum(m[r] * wl.resource_weight[r] * x[r] for r in RESOURCES)
+                + wl.conflict_scale * sum(c * x[a] * x[b] for a, b, c in
+                                          ((*k.split("|"), v) for k, v in wl.conflict.items())))
+    assert w.roi_demand["APFC"][5:].mean() == pytest.approx(expected, rel=1e-3)
+
+
+def test_effort_is_withdrawn_when_success_looks_impossible():
+    wl = WorkloadConfig(capacity_mean=10.0, capacity_sd=0.0)
+    person = draw_participant(np.random.default_rng(0), wl)
+    moving = trial_workload(demands_from_log(make_log(), CFG, sfreq=HZ), person, wl)
+    stuck = trial_workload(demands_from_log(make_log(stall=True), CFG, sfreq=HZ), person, wl)
+    late = moving.t - moving.t[0] > 30.0
+    assert moving.success[late].min() > 0.9
+    assert stuck.success[late].max() < 0.1
+    np.testing.assert_allclose(stuck.roi_recruitment["APFC"][late], wl.collapse_floor, atol=0.05)
+    # while it is possible, recruitment follows demand (motivational intensity)
+    np.testing.assert_allclose(moving.roi_recruitment["APFC"][late],
+                               moving.roi_demand["APFC"][late], rtol=0.05)
+
+
+def test_recruitment_rises_then_falls_with_demand():
+    wl = WorkloadConfig()
+    d = np.linspace(0.5, 4.0, 200)
+    r, _ = recruitment(d, 1.8, wl)
+    assert d[np.argmax(r)] == pytest.approx(1.8, abs=0.2)
+    r_low, _ = recruitment(d, 1.8, wl, success=0.0)
+    np.testing.assert_allclose(r_low, wl.collapse_floor)
