@@ -20,6 +20,8 @@ import pandas as pd
 import pingouin as pg
 from scipy import stats as sps
 
+from ._pairwise import percentile_interval
+
 logger = logging.getLogger(__name__)
 
 #: Fewest participants for which a repeated-measures ANOVA is computed.
@@ -291,10 +293,4 @@ def bootstrap_w_ci(
     if x.ndim != 2 or x.shape[0] < 3:
         return math.nan, math.nan
     idx = rng.integers(0, x.shape[0], size=(n_boot, x.shape[0]))
-    w = kendall_w_batch(x[idx])
-    w = w[np.isfinite(w)]
-    if w.size == 0:
-        return math.nan, math.nan
-    alpha = (1.0 - level) / 2.0
-    lo, hi = np.quantile(w, [alpha, 1.0 - alpha])
-    return float(lo), float(hi)
+    return percentile_interval(kendall_w_batch(x[idx]), level)

@@ -284,11 +284,16 @@ def bootstrap_r_ci(
             r = np.where(sd > 0, np.sqrt(t * t / (t * t + df)), np.nan)
     else:
         r = wilcoxon_r_batch(sample)
-    r = r[np.isfinite(r)]
-    if r.size == 0:
+    return percentile_interval(r, level)
+
+
+def percentile_interval(replicates: np.ndarray, level: float) -> tuple[float, float]:
+    """Percentile bootstrap interval of the finite ``replicates`` (NaN, NaN if none)."""
+    finite = replicates[np.isfinite(replicates)]
+    if finite.size == 0:
         return math.nan, math.nan
     alpha = (1.0 - level) / 2.0
-    lo, hi = np.quantile(r, [alpha, 1.0 - alpha])
+    lo, hi = np.quantile(finite, [alpha, 1.0 - alpha])
     return float(lo), float(hi)
 
 
