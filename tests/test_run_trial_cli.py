@@ -192,3 +192,26 @@ def _small_facility(seed: int):
     from sim.world import build_facility
 
     return build_facility(resolve_facility("small"), seed)
+
+
+@pytest.mark.parametrize("timeout_s, status", [(120.0, "target reached"), (3.0, "timed out")])
+def test_progress_bar_ends_full_with_the_outcome_and_the_label_reads_plainly(
+        tmp_path, capsys, caplog, timeout_s, status):
+    """Issue 16, point 3: the bar ends at the trial's length (not "120/600 20 %") with
+    its outcome, and the per-trial line reads "participant 07, run 1: ..."."""
+    import logging
+
+    from sim.trial import TrialConfig, TrialSpec, run_trial
+
+    fac = tmp_path / "tiny.toml"
+    fac.write_text(TINY_TOML)
+    spec = TrialSpec("07", 7, 1, "egocentric", 0.2, 5)
+    with caplog.at_level(logging.INFO, logger="sim.trial"):
+        summary = run_trial(spec, config=TrialConfig(facility=str(fac), timeout_s=timeout_s),
+                            out=tmp_path / "t.mcap", progress=True)
+    assert summary.complete == (status == "target reached")
+    last = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()[-1]
+    done, total = last.split("|")[2].split()[0].split("/")
+    assert done == total and "100%" in last and status in last, last
+    assert any(r.getMessage().startswith("participant 07, run 1: egocentric, delay 0.2 s: ")
+               for r in caplog.records), [r.getMessage() for r in caplog.records]
