@@ -248,10 +248,14 @@ def test_second_writer_is_refused_and_a_killed_holder_frees_the_lock(tmp_path, c
     finally:
         holder.send_signal(signal.SIGKILL)
         holder.wait(timeout=10)
-    # the kernel dropped the lock with its process: the next run goes ahead
+    # the kernel dropped the lock with its process: the next run goes ahead, and its folder
+    # equals one made with no second writer around, byte for byte
     assert study_main([str(toml), "--out", str(out), "--participants", "1", "-q"]) == 0
     assert (out / "sub-01").is_dir()
     assert not (tmp_path / ".study.lock").exists()
+    ref = tmp_path / "ref"
+    assert study_main([str(toml), "--out", str(ref), "--participants", "1", "-q"]) == 0
+    assert digest(out) == digest(ref)
 
 
 def test_lock_is_exclusive_within_one_process_too(tmp_path):
