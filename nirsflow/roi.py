@@ -38,6 +38,9 @@ from .errors import UserError
 logger = logging.getLogger(__name__)
 
 _PAIR = re.compile(r"^S\d+_D\d+$")
+_ROI_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9 _.()\-]{0,63}")
+"""An ROI name: letters, digits, space, ``_ . ( ) -`` (it heads table columns and report
+sections, so markup such as ``<b>`` or ``|`` would be carried into Markdown and HTML)."""
 ROI_COLUMNS = ("roi", "condition", "chroma", "beta", "n_channels", "weight_sum")
 
 
@@ -81,6 +84,11 @@ def load_roi_map(
         )
     out: dict[str, list[str]] = {}
     for name, pairs in rois.items():
+        if not _ROI_NAME.fullmatch(str(name)):
+            raise UserError(
+                f"ROI name '{name}' has characters tables cannot carry", path=path,
+                hint="use letters, digits, spaces and _ . ( ) - only, e.g. APFC or R-DLPFC",
+            )
         if not isinstance(pairs, list) or not pairs or not all(isinstance(p, str) for p in pairs):
             raise UserError(f"ROI '{name}' must be a non-empty list of pair names", path=path)
         bad = [p for p in pairs if not _PAIR.match(p)]

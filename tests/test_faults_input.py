@@ -181,3 +181,23 @@ def test_glm_bounds_that_would_hang_are_one_line(real_fnirs, tmp_path, capsys, l
     assert nirsflow_main(["glm", str(rec), "--out", str(out), "--config", str(config), "-q"]) == 2
     one_line(capsys, config, key)
     assert tree(tmp_path) == before and not out.exists()
+
+
+@pytest.mark.parametrize("name", ["<b>APFC</b>", "A|B", "`x`"])
+def test_roi_names_with_markup_are_one_line_errors(tmp_path, name):
+    """Issue 14: an ROI name heads Markdown and HTML tables, so markup in it is refused."""
+    from nirsflow.roi import load_roi_map
+
+    toml = tmp_path / "rois.toml"
+    toml.write_text(f'[rois]\n"{name}" = ["S1_D1"]\n"APFC (left)" = ["S2_D1"]\n')
+    with pytest.raises(UserError, match="has characters tables cannot carry") as err:
+        load_roi_map(toml)
+    assert str(toml) in str(err.value) or err.value.path == toml
+
+
+def test_plain_roi_names_are_accepted(tmp_path):
+    from nirsflow.roi import load_roi_map
+
+    toml = tmp_path / "rois.toml"
+    toml.write_text('[rois]\nAPFC = ["S1_D1"]\n"R-DLPFC (8)" = ["S2_D1"]\n')
+    assert list(load_roi_map(toml)) == ["APFC", "R-DLPFC (8)"]
