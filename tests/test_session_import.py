@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import datetime
 import json
-import threading
 
 import mne
 import numpy as np
 import pandas as pd
 import pytest
+from _lsl_recorder import LslRecorder
 from mne_nirs.io import write_raw_snirf
 
 from cli.nirsflow_cmd import main as nirsflow_main
@@ -54,36 +54,16 @@ def _write_recording(path, marks: list[tuple[int, float]], duration_s: float, se
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    import pylsl
-
     out = tmp_path_factory.mktemp("import") / "study"
     clock = SimulatedClock()
     lsl = LslMarkerTap("sub-04", clock)
-    found = pylsl.resolve_byprop("source_id", "nirsflow-triggers-sub-04", timeout=10)
-    inlet = pylsl.StreamInlet(found[0])
-    inlet.open_stream(timeout=10)
-    assert lsl.triggers.wait_for_consumers(10)
-    got: list[tuple[int, float]] = []
-    stop = threading.Event()
-
-    def record():
-        while not stop.is_set() or len(got) < len(lsl.sent):
-            s, ts = inlet.pull_sample(timeout=0.2)
-            if s is not None:
-                got.append((int(s[0]), ts))
-            elif stop.is_set():
-                break
-
-    th = threading.Thread(target=record)
-    th.start()
     try:  # the practice and an aborted attempt of run 2 also send trial_start: extra marks
-        run_session(CFG, out, 4, pilot_factory=lambda s, spec: SyntheticPilot(), clock=clock, tap=lsl,
-                    control=ScriptedControl(abort_at={2: 0.4}))
+        with LslRecorder("nirsflow-triggers-sub-04", lsl.triggers) as recorder:
+            run_session(CFG, out, 4, pilot_factory=lambda s, spec: SyntheticPilot(), clock=clock,
+                        tap=lsl, control=ScriptedControl(abort_at={2: 0.4}))
     finally:
-        stop.set()
-        th.join(20)
-        inlet.close_stream()
         lsl.close()
+    got = recorder.got
     t0 = got[0][1] - LEAD_S
     marks = [(code, ts - t0) for code, ts in got]
     return out, marks, len(lsl.sent)

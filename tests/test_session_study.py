@@ -9,11 +9,10 @@ Marked ``study`` (about 2 CPU-minutes: 24 short trials and the whole analysis).
 
 from __future__ import annotations
 
-import threading
-
 import mne
 import pandas as pd
 import pytest
+from _lsl_recorder import LslRecorder
 from mne_nirs.io import write_raw_snirf
 
 from nirsflow.io.import_nirs import import_nirs
@@ -34,37 +33,16 @@ LEAD_S = 20.0
 
 
 def _record_session(out, p: int) -> list[tuple[int, float]]:
-    import pylsl
-
     clock = SimulatedClock()
     lsl = LslMarkerTap(f"sub-{p:02d}", clock)
-    inlet = pylsl.StreamInlet(pylsl.resolve_byprop(
-        "source_id", f"nirsflow-triggers-sub-{p:02d}", timeout=10)[0])
-    inlet.open_stream(timeout=10)
-    assert lsl.triggers.wait_for_consumers(10)
-    got: list[tuple[int, float]] = []
-    stop = threading.Event()
-
-    def record():
-        while True:
-            s, ts = inlet.pull_sample(timeout=0.2)
-            if s is not None:
-                got.append((int(s[0]), ts))
-            elif stop.is_set():
-                break
-
-    th = threading.Thread(target=record)
-    th.start()
     try:
-        run_session(CFG, out, p, pilot_factory=lambda s, spec: SyntheticPilot(), clock=clock,
-                    tap=lsl, practice=False)
+        with LslRecorder(f"nirsflow-triggers-sub-{p:02d}", lsl.triggers) as recorder:
+            run_session(CFG, out, p, pilot_factory=lambda s, spec: SyntheticPilot(), clock=clock,
+                        tap=lsl, practice=False)
     finally:
-        stop.set()
-        th.join(20)
-        inlet.close_stream()
         lsl.close()
-    assert len(got) == len(lsl.sent)
-    return got
+    assert len(recorder.got) == len(lsl.sent)
+    return recorder.got
 
 
 def _device_recording(out, p: int, got, path) -> None:

@@ -9,6 +9,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from _lsl_recorder import LslRecorder
 
 from nirsflow.io.trial_log import read_trial_log
 from sim.session import SimulatedClock, SyntheticPilot, run_piloted_trial
@@ -146,7 +147,6 @@ def test_lsl_carries_baselines_rests_and_trials_on_the_session_clock(tmp_path):
     is its trial_start's LSL time on the wall clock (the pacer's anchor, time.monotonic, the clock
     pylsl.local_clock reads) within 2 ms — the trial's build does not sit between them."""
     import pandas as pd
-    import pylsl
 
     from sim.session import WallClock, WallPacer, run_session
     from sim.study import StudyConfig
@@ -157,41 +157,21 @@ def test_lsl_carries_baselines_rests_and_trials_on_the_session_clock(tmp_path):
         trial=TrialConfig(facility=TINY, timeout_s=1.0))
     clock = WallClock()
     lsl = LslMarkerTap("sub-97", clock)
-    found = pylsl.resolve_byprop("source_id", "nirsflow-sync-sub-97", timeout=10)
-    assert found, "the LSL outlet is not visible on loopback"
-    inlet = pylsl.StreamInlet(found[0])
-    inlet.open_stream(timeout=10)
-    assert lsl.outlet.wait_for_consumers(10)
-    got: list[tuple[dict, float]] = []
-    received_at: list[float] = []
-    stop = threading.Event()
-
-    def record():
-        while True:
-            sample, ts = inlet.pull_sample(timeout=0.2)
-            if sample is not None:
-                received_at.append(pylsl.local_clock())
-                got.append((json.loads(sample[0]), ts))
-            elif stop.is_set():
-                return
-
     pacers: dict[int, WallPacer] = {}
 
     def pacer_factory(step, control):
         pacers[step.run] = WallPacer(lambda: control.keep_going(step, 0.0))
         return pacers[step.run]
 
-    reader = threading.Thread(target=record)
-    reader.start()
     try:
-        run_session(config, tmp_path / "study", 1, pilot_factory=lambda step, spec: SyntheticPilot(),
-                    clock=clock, tap=lsl, practice=False, pacer_factory=pacer_factory)
-        correction = inlet.time_correction(timeout=5)
+        with LslRecorder("nirsflow-sync-sub-97", lsl.outlet, decode=json.loads) as recorder:
+            run_session(config, tmp_path / "study", 1,
+                        pilot_factory=lambda step, spec: SyntheticPilot(), clock=clock, tap=lsl,
+                        practice=False, pacer_factory=pacer_factory)
+            correction = recorder.inlet.time_correction(timeout=5)
     finally:
-        stop.set()
-        reader.join(20)
-        inlet.close_stream()
         lsl.close()
+    got, received_at = recorder.got, recorder.received_at
     paths = session_paths(tmp_path / "study", 1)
     record_ = json.loads(paths.session_json.read_text())
     steps = {s["key"]: s for s in record_["steps"]}
