@@ -37,8 +37,14 @@ Parts (``--parts``):
 The cost's growth: ``log(time)`` against ``log(N)`` and ``log(pixels)``,
 least-squares slopes printed at the end of the forward part.
 
+``--goals``: only the three figures issue 11 sets goals for — one tracking iteration at
+20k Gaussians (≤ 25 ms), the forward at 50k (≥ 20 frames/s, ≤ 50 ms) and one mapping
+iteration at 50k (≤ 150 ms), all at 320 × 240 — each against the torch reference, then one
+line per goal with its verdict on the wall time (about a minute on an idle 2-core machine).
+
 Usage: ``python benchmarks/bench_splat.py [--parts forward tracking] [--sizes 5000 50000]
-[--resolutions 320x240] [--repeat 3] [--threads 2] [--reference-repeat 1]``
+[--resolutions 320x240] [--repeat 3] [--threads 2] [--reference-repeat 1]``, or
+``python benchmarks/bench_splat.py --goals [--repeat 7]``
 """
 
 from __future__ import annotations
@@ -64,6 +70,8 @@ from sim.splat._cpu_kernels import set_threads  # noqa: E402
 from sim.splat.tracking import photometric_loss  # noqa: E402
 
 PARTS = ("forward", "backward", "tracking", "mapping", "memory", "stages")
+# issue 11's goals on a 2-core machine, wall time per call, s
+GOALS = {"tracking": 0.025, "forward": 0.050, "mapping": 0.150}
 
 
 def room(n: int, *, seed: int = 0) -> GaussianMap:
@@ -144,7 +152,7 @@ def compare(label: str, make: Callable[[str], Callable[[], object]], args) -> di
     return {"cpu_wall": tw, "cpu_cpu": tc, "torch_wall": rw, "torch_cpu": rc}
 
 
-def part_forward(args, *, backward: bool) -> None:
+def part_forward(args, *, backward: bool) -> list:
     rows = []
     for res in args.resolutions:
         w, h = map(int, res.split("x"))
@@ -180,9 +188,10 @@ def part_forward(args, *, backward: bool) -> None:
             design = np.column_stack([np.ones_like(n_), n_, p_])
             coef = np.linalg.lstsq(design, t_, rcond=None)[0]
             print(f"  {key}: CPU time ∝ N^{coef[1]:.2f} · pixels^{coef[2]:.2f} (least squares)")
+    return rows
 
 
-def part_tracking(args) -> None:
+def part_tracking(args) -> dict:
     n = args.tracking_size
     cam = camera(320, 240)
     gmap = scene(n, kind=args.scene).detached()
@@ -213,10 +222,10 @@ def part_tracking(args) -> None:
 
         return step
 
-    compare(f"tracking iteration N={n} 320x240", make, args)
+    return compare(f"tracking iteration N={n} 320x240", make, args)
 
 
-def part_mapping(args) -> None:
+def part_mapping(args) -> dict:
     n = args.mapping_size
     cam = camera(320, 240)
     with torch.no_grad():
@@ -238,7 +247,27 @@ def part_mapping(args) -> None:
 
         return step
 
-    compare(f"mapping iteration N={n} 320x240", make, args)
+    return compare(f"mapping iteration N={n} 320x240", make, args)
+
+
+def part_goals(args) -> None:
+    """Issue 11's three goal figures, each against the reference, and a verdict per goal."""
+    args.sizes, args.resolutions = [50000], ["320x240"]
+    args.tracking_size, args.mapping_size = 20000, 50000
+    results = {
+        "tracking": part_tracking(args),
+        "forward": part_forward(args, backward=False)[0][2],
+        "mapping": part_mapping(args),
+    }
+    what = {"tracking": "tracking iteration, 20k", "forward": "forward, 50k",
+            "mapping": "mapping iteration, 50k"}  # fmt: skip
+    with open("/proc/loadavg") as f:
+        load = " ".join(f.read().split()[:3])
+    for key, res in results.items():
+        verdict = "met" if res["cpu_wall"] <= GOALS[key] else "NOT met"
+        print(f"goal {what[key]:26s} ≤ {GOALS[key] * 1e3:5.0f} ms: wall {res['cpu_wall'] * 1e3:6.1f} ms, "
+              f"CPU {res['cpu_cpu'] * 1e3:6.1f} ms (best of {args.repeat}) -> {verdict}")  # fmt: skip
+    print(f"load average at the end {load}")
 
 
 _MEMORY_CHILD = """
@@ -300,21 +329,18 @@ def part_stages(args) -> None:
     tiles_x, tiles_y = math.ceil(w / K.TILE), math.ceil(h / K.TILE)
     st: dict[str, object] = {}
 
-    def project():
-        st["p"] = p = (np.zeros((n, 2)), np.zeros((n, 3)), np.zeros(n),
-                       np.zeros(n, dtype=np.int64), np.zeros((n, 3)), np.zeros(n))  # fmt: skip
+    def project():  # projection, SH colour and the compositing's table
+        st["radii"] = radii = np.empty(n, dtype=np.int64)
+        st["splats"] = splats = np.empty((n, K.N_SPLAT))
+        st["rects"] = rects = np.empty((n, 4), dtype=np.int64)
         K.project_forward(m, q, s, o, sh, 16, view, campos, cam.fx, cam.fy, cam.cx, cam.cy,
-                          w, h, False, *p)  # fmt: skip
+                          w, h, False, radii, splats, rects)  # fmt: skip
 
-    def sort_and_bin():
-        means2d, _, depths, radii, _, _ = st["p"]
-        vis = np.flatnonzero(radii > 0)
-        order = vis[np.argsort(depths[vis], kind="stable")]
-        st["bins"] = K.bin_tiles(order, means2d, radii, w, h, tiles_x, tiles_y)
+    def depth_sort():
+        st["order"] = K.depth_order(st["radii"], st["splats"])
 
-    def pack():
-        means2d, conics, depths, radii, colours, opac = st["p"]
-        st["splats"] = K.pack_splats(means2d, conics, colours, opac, depths, radii)
+    def tile_binning():
+        st["bins"] = K.bin_tiles(st["order"], st["rects"], tiles_x, tiles_y)
 
     def composite():
         st["img"] = img = (np.empty((h, w, 3)), np.empty((h, w)), np.empty((h, w)),
@@ -331,14 +357,14 @@ def part_stages(args) -> None:
         st["g2d"] = K.reduce_intersections(gids, gi, n)
 
     def project_back(params=True):
-        radii = st["p"][3]
         outs = (np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty(n),
-                np.empty(sh.shape), np.empty((n, 12)), np.empty((n, 3)))  # fmt: skip
+                np.empty(sh.shape), np.empty((K.n_pose_chunks(n), 12)),
+                np.empty((K.n_pose_chunks(n), 3)))  # fmt: skip
         K.project_backward(m, q, s, o, sh, 16, view, campos, cam.fx, cam.fy, w, h, False,
-                           radii, st["g2d"], params, *outs)  # fmt: skip
+                           st["radii"], st["g2d"], params, *outs)  # fmt: skip
 
-    stages = [("project", project), ("depth sort + tile binning", sort_and_bin),
-              ("splat table", pack), ("composite", composite),
+    stages = [("project + table", project), ("depth sort", depth_sort),
+              ("tile binning", tile_binning), ("composite", composite),
               ("composite backward + reduce", composite_back),
               ("project backward", project_back),
               ("project backward, pose only", lambda: project_back(False))]  # fmt: skip
@@ -371,6 +397,12 @@ def main() -> None:
     )
     parser.add_argument("--stage-size", type=int, default=50000)
     parser.add_argument("--scene", choices=["cloud", "room"], default="cloud")
+    parser.add_argument(
+        "--goals",
+        action="store_true",
+        help="only issue 11's three goal figures (tracking 20k, forward 50k, mapping 50k) "
+        "and their verdicts; ignores --parts, --sizes and --resolutions",
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     set_threads(args.threads)
@@ -378,6 +410,9 @@ def main() -> None:
         load = f.read().split()[:3]
     print(f"{args.threads} threads (torch and numba), torch {torch.__version__}, "
           f"load average {' '.join(load)}")  # fmt: skip
+    if args.goals:
+        part_goals(args)
+        return
     if "forward" in args.parts:
         part_forward(args, backward=False)
     if "backward" in args.parts:

@@ -331,3 +331,76 @@ def test_numpy_casts_at_the_kernel_boundary_keep_values_and_layout():
         out = _tensor(x, dtype)
         assert out.dtype == dtype
         assert torch.equal(out, torch.from_numpy(x).to(dtype))
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(0, 300), n_values=st.integers(1, 400))
+def test_depth_order_is_numpys_stable_argsort(seed, n, n_values):
+    # the radix sort of the kernels must give exactly numpy's stable order of the visible
+    # Gaussians' depths: ties (few distinct values) by index, culled ones (radius 0) left out
+    from sim.splat import _cpu_kernels as K
+
+    rng = np.random.default_rng(seed)
+    values = 0.2 + rng.exponential(5.0, size=n_values) * rng.choice([1e-9, 1.0, 1e6], n_values)
+    depth = rng.choice(values, size=n)
+    radii = np.where(rng.random(n) < 0.2, 0, rng.integers(1, 50, size=n)).astype(np.int64)
+    splats = rng.normal(size=(n, K.N_SPLAT))
+    splats[:, K.S_Z] = depth
+    visible = np.flatnonzero(radii > 0)
+    expected = visible[np.argsort(depth[visible], kind="stable")]
+    np.testing.assert_array_equal(K.depth_order(radii, splats), expected)
+
+
+def test_numba_threads_start_with_sleeping_workers_and_the_environment_unchanged():
+    # numba's OpenMP runtime is loaded with OMP_WAIT_POLICY=PASSIVE (GOMP_SPINCOUNT 0: idle
+    # workers sleep), and the variable is not left in the process's environment (torch's
+    # runtime, loaded before, keeps its own setting); the last runtime to report is numba's
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import os, torch\n"
+        "print('MARK', flush=True)\n"
+        "from sim.splat import _cpu\n"
+        "_cpu._start_numba_threads()\n"
+        "import numba\n"
+        "print('LAYER', numba.threading_layer(), 'OMP_WAIT_POLICY' in os.environ, flush=True)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    env["OMP_DISPLAY_ENV"] = "VERBOSE"
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True)  # fmt: skip
+    layer = [line.split() for line in res.stdout.splitlines() if line.startswith("LAYER")][0]
+    assert layer[2] == "False"
+    if layer[1] != "omp":
+        pytest.skip(f"numba uses the {layer[1]} threading layer here, not OpenMP")
+    spins = [line.split("=")[1].strip() for line in res.stderr.splitlines()
+             if "GOMP_SPINCOUNT" in line]  # fmt: skip
+    assert spins[-1] == "'0'", res.stderr
+
+
+def test_float32_sh_reaches_the_kernels_uncast_with_the_same_bytes(monkeypatch):
+    # a float32 map's SH go to the kernels as a float32 view (no N × 48 copy); every use there
+    # is a product with a float64, so outputs and gradients must be the bytes of the float64 copy
+    from sim.splat import _cpu
+
+    gm = GaussianMap(
+        **{k: v.to(torch.float32) for k, v in _random_scene(12, 40).parameters().items()}
+    )
+    pose = _pose(12, torch.float32)
+    wr, wd = _weights(W, H)
+
+    def run():
+        g = gm.detached(requires_grad=True)
+        p = pose.detach().requires_grad_(True)
+        out = render(g, _camera(p), background=torch.tensor((0.1, 0.2, 0.3)), backend="cpu")
+        grads = torch.autograd.grad(_loss(out, wr, wd), [*g.parameters().values(), p])
+        return [out.rgb, out.depth, out.alpha, *grads]
+
+    assert _cpu._sh_array(gm.sh).dtype == np.float32
+    uncast = run()
+    monkeypatch.setattr(_cpu, "_sh_array", _cpu._f64)
+    cast = run()
+    for a, b in zip(uncast, cast):
+        assert torch.equal(a, b)

@@ -14,6 +14,7 @@ per frame is O(N + intersections + pixels): nothing scales with pixels × Gaussi
 from __future__ import annotations
 
 import math
+import os
 
 import numba
 import numpy as np
@@ -29,6 +30,37 @@ __all__ = ["rasterise_cpu"]
 _TILES_PER_TASK = 4  # dynamic schedule of the tile loops
 
 
+def _start_numba_threads() -> None:
+    """Start numba's thread pool with idle OpenMP workers that sleep, not spin.
+
+    numba's OpenMP layer loads its own ``libgomp`` when the first parallel kernel
+    runs, and libgomp reads ``OMP_WAIT_POLICY`` once, at load. By default its idle
+    workers spin at every barrier, which on a busy 2-core machine takes the core
+    the working thread needs (measured by raster4: a small parallel kernel, 20k
+    Gaussians, 10.2 ms median with the default policy against 0.53 ms with
+    ``PASSIVE``, the second core busy; no difference on an idle machine). So the
+    pool is started here with ``PASSIVE`` set for that moment only: the process's
+    environment (and torch's own, already loaded OpenMP runtime) is left as it was.
+    An ``OMP_WAIT_POLICY`` the user set is kept; a pool already started is left alone.
+    """
+    from numba.np.ufunc import parallel
+
+    # numba's private start-up hooks (present in numba 0.68); if a release renames them the pool
+    # starts as numba starts it, at the first parallel kernel, with libgomp's default policy
+    launch = getattr(parallel, "_launch_threads", None)
+    if (
+        launch is None
+        or getattr(parallel, "_is_initialized", True)
+        or "OMP_WAIT_POLICY" in os.environ
+    ):
+        return
+    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    try:
+        launch()
+    finally:
+        del os.environ["OMP_WAIT_POLICY"]
+
+
 def _f64(t: Tensor) -> np.ndarray:
     """A C-contiguous float64 copy (or view, for float64 input) of ``t``.
 
@@ -40,9 +72,31 @@ def _f64(t: Tensor) -> np.ndarray:
     return np.ascontiguousarray(t.detach().resolve_conj().resolve_neg().numpy(), dtype=np.float64)
 
 
+def _sh_array(t: Tensor) -> np.ndarray:
+    """The SH coefficients for the kernels: a C-contiguous float32 view or float64 array.
+
+    The kernels use each SH coefficient only in a product with a float64 factor
+    (the basis value or a colour gradient), so a float32 array gives the same
+    float64 arithmetic as its float64 copy, without the copy (N × 48 values, the
+    largest cast of a frame: 1.0 ms of a 20k tracking iteration on the loaded
+    machine). numba compiles the projection kernels once more for it. Like the
+    float64 view of a float64 map, it shares the parameter's memory: the map must
+    not change in place between a forward pass and its backward (mapping steps
+    the optimiser after the backward).
+    """
+    if t.dtype == torch.float32:
+        return np.ascontiguousarray(t.detach().resolve_conj().resolve_neg().numpy())
+    return _f64(t)
+
+
+_NUMPY_DTYPES = {torch.float32: np.dtype(np.float32), torch.float64: np.dtype(np.float64)}
+
+
 def _tensor(a: np.ndarray, dtype: torch.dtype) -> Tensor:
     """``a`` as a torch tensor of ``dtype``, cast by numpy (see :func:`_f64`)."""
-    np_dtype = torch.empty((), dtype=dtype).numpy().dtype
+    np_dtype = _NUMPY_DTYPES.get(dtype)
+    if np_dtype is None:
+        np_dtype = torch.empty((), dtype=dtype).numpy().dtype
     return torch.from_numpy(np.ascontiguousarray(a, dtype=np_dtype))
 
 
@@ -51,25 +105,22 @@ class _Rasterise(torch.autograd.Function):
     def forward(ctx, means, quats, log_scales, logits, sh, view, campos, background, intr, mode):
         fx, fy, cx, cy, width, height = intr
         antialiased = mode == "antialiased"
-        arrays = [_f64(t) for t in (means, quats, log_scales, logits, sh, view, campos, background)]
+        arrays = [
+            _f64(t) if t is not sh else _sh_array(t)
+            for t in (means, quats, log_scales, logits, sh, view, campos, background)
+        ]
         m64, q64, s64, o64, sh64, v64, c64, bg64 = arrays
         n, n_coeffs = m64.shape[0], sh64.shape[1]
-        means2d = np.zeros((n, 2))
-        conics = np.zeros((n, 3))
-        depths = np.zeros(n)
-        radii = np.zeros(n, dtype=np.int64)
-        colours = np.zeros((n, 3))
-        opac = np.zeros(n)
+        radii = np.empty(n, dtype=np.int64)
+        splats = np.empty((n, K.N_SPLAT))
+        rects = np.empty((n, 4), dtype=np.int64)
         K.project_forward(
             m64, q64, s64, o64, sh64, n_coeffs, v64, c64,
-            fx, fy, cx, cy, width, height, antialiased,
-            means2d, conics, depths, radii, colours, opac,
+            fx, fy, cx, cy, width, height, antialiased, radii, splats, rects,
         )  # fmt: skip
-        visible = np.flatnonzero(radii > 0)
-        order = visible[np.argsort(depths[visible], kind="stable")]
+        order = K.depth_order(radii, splats)
         tiles_x, tiles_y = math.ceil(width / K.TILE), math.ceil(height / K.TILE)
-        offsets, gids = K.bin_tiles(order, means2d, radii, width, height, tiles_x, tiles_y)
-        splats = K.pack_splats(means2d, conics, colours, opac, depths, radii)
+        offsets, gids = K.bin_tiles(order, rects, tiles_x, tiles_y)
         rgb = np.empty((height, width, 3))
         depth = np.empty((height, width))
         alpha = np.empty((height, width))
@@ -124,8 +175,8 @@ class _Rasterise(torch.autograd.Function):
         g_scales = np.empty((m, 3))
         g_logits = np.empty(m)
         g_sh = np.empty((m, *sh64.shape[1:]))
-        g_view_rows = np.empty((n, 12))
-        g_campos_rows = np.empty((n, 3))
+        g_view_rows = np.empty((K.n_pose_chunks(n), 12))
+        g_campos_rows = np.empty((K.n_pose_chunks(n), 3))
         K.project_backward(
             m64, q64, s64, o64, sh64, n_coeffs, v64, c64,
             fx, fy, width, height, antialiased, radii, g2d, params,
@@ -146,6 +197,7 @@ def rasterise_cpu(
     gmap: GaussianMap, camera: Camera, background: Tensor, mode: str
 ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """rgb (H, W, 3), depth (H, W), alpha (H, W) and radii (N,) int64 of ``gmap`` seen by ``camera``."""
+    _start_numba_threads()
     dtype = gmap.means.dtype
     view = camera.world_to_camera.to(dtype)
     intr = (float(camera.fx), float(camera.fy), float(camera.cx), float(camera.cy),

@@ -11,13 +11,14 @@ gradients), written as loops:
    Σ = R(q)·diag(eˢ)²·R(q)ᵀ; EWA Σ' = J·W·Σ·Wᵀ·Jᵀ + 0.3·I with x/z, y/z clamped
    to ±1.3·tan(fov/2); conic Σ'⁻¹; radius ceil(3·√λmax); SH colour (degree
    0–3) + 0.5 clamped at 0; α₀ = sigmoid(o) (× √(det Σ'₀/det Σ') when
-   antialiased).
-2. ``bin_tiles``: counting sort of the depth-ordered visible Gaussians into
-   16 × 16 tiles (each tile's list is then in depth order, ties by index);
-   ``pack_splats`` (parallel over Gaussians) computes the compositing's
-   per-Gaussian constants (α ≥ 1/255 footprint level, half height and half
-   width, ln α₀, e^(−c), e^(−b), colour, depth) once per Gaussian, not once per
+   antialiased). It writes the compositing's per-Gaussian constants
+   (:func:`_pack_row`: α ≥ 1/255 footprint level, half height and half width,
+   ln α₀, e^(−c), e^(−b), colour, depth) once per Gaussian, not once per
    intersection, in one contiguous row each.
+2. ``depth_order`` (radix sort of the visible Gaussians' depths) and
+   ``bin_tiles``: counting sort of the depth-ordered visible Gaussians into
+   16 × 16 tiles (each tile's list is then in depth order, ties by index), from
+   the tile ranges ``project_forward`` wrote.
 3. ``composite_forward`` (parallel over tiles): per Gaussian of the tile's list,
    over the rows and a window of 4, 8, 12 or 16 columns (lanes) covering its
    α ≥ 1/255 ellipse, α = min(0.99, α₀·exp(power)), skip α < 1/255, stop before
@@ -30,7 +31,8 @@ gradients), written as loops:
 5. ``project_backward`` (parallel over Gaussians): conic → Σ' → (J, W, Σ) →
    (p, q, s) → (μ, q, log s, pose), SH → (coefficients, view direction → μ,
    camera centre); with ``params`` False (only the pose needs a gradient, as in
-   tracking) the scale, rotation and SH-coefficient stages are skipped.
+   tracking) the scale, rotation and SH-coefficient stages are skipped. The
+   pose's shares are summed per chunk of Gaussians inside the kernel.
 
 All arithmetic is float64 (inputs are converted at the ``torch.autograd.Function``
 boundary, outputs converted back), so float32 and float64 maps give the same
@@ -67,8 +69,8 @@ from numba.extending import intrinsic
 __all__ = [
     "N_GRAD",
     "project_forward",
+    "depth_order",
     "bin_tiles",
-    "pack_splats",
     "composite_forward",
     "composite_backward",
     "reduce_intersections",
@@ -96,7 +98,7 @@ _CHUNK = 256  # Gaussians per parallel work item (scratch arrays reused)
 
 # columns of a Gaussian's 2D gradient row: u, v, conic a, b, c, r, g, b, α₀, z
 N_GRAD = 10
-# columns of a Gaussian's row in the compositing's table (:func:`pack_splats`)
+# columns of a Gaussian's row in the compositing's table (:func:`_pack_row`)
 (S_U, S_V, S_A, S_B, S_C, S_OP, S_LOP, S_LEVEL, S_HY, S_HX, S_QY, S_S,
  S_R, S_G, S_BL, S_Z) = range(16)  # fmt: skip
 N_SPLAT = 16  # a row is two 64-byte cache lines
@@ -263,10 +265,15 @@ def _jacobian(x, y, z, fx, fy, lim_x, lim_y, jac):
 @njit(parallel=True, cache=True, error_model="numpy")
 def project_forward(
     means, quats, log_scales, logits, sh, n_coeffs, view, campos,
-    fx, fy, cx, cy, width, height, antialiased,
-    means2d, conics, depths, radii, colours, opacities,
+    fx, fy, cx, cy, width, height, antialiased, radii, splats, rects,
 ):  # fmt: skip
-    """Project N Gaussians; fills the output arrays (radius 0 = culled)."""
+    """Project N Gaussians into ``radii`` (N,) (0 = culled), the compositing's table and tiles.
+
+    ``splats`` (N, ``N_SPLAT``): one contiguous row per Gaussian (:func:`_pack_row`;
+    only the depth column ``S_Z`` is written for a culled Gaussian); ``rects``
+    (N, 4) int: the inclusive tile range (tx0, tx1, ty0, ty1) of :func:`_tile_rect`
+    (empty for a culled Gaussian), so the serial binning reads 32 bytes per Gaussian.
+    """
     n = means.shape[0]
     lim_x = FOV_CLAMP * width / (2.0 * fx)
     lim_y = FOV_CLAMP * height / (2.0 * fy)
@@ -282,8 +289,7 @@ def project_forward(
             _project_one(
                 i, means, quats, log_scales, logits, sh, n_coeffs, view, campos,
                 fx, fy, cx, cy, width, height, antialiased, lim_x, lim_y,
-                means2d, conics, depths, radii, colours, opacities,
-                jac, rg, m, t, sigma, basis,
+                radii, splats, rects, jac, rg, m, t, sigma, basis,
             )  # fmt: skip
 
 
@@ -291,13 +297,16 @@ def project_forward(
 def _project_one(
     i, means, quats, log_scales, logits, sh, n_coeffs, view, campos,
     fx, fy, cx, cy, width, height, antialiased, lim_x, lim_y,
-    means2d, conics, depths, radii, colours, opacities,
-    jac, rg, m, t, sigma, basis,
+    radii, splats, rects, jac, rg, m, t, sigma, basis,
 ):  # fmt: skip
     if True:
         radii[i] = 0
+        rects[i, 0] = 0
+        rects[i, 1] = -1
+        rects[i, 2] = 0
+        rects[i, 3] = -1
         x, y, z = _camera_point(means, i, view)
-        depths[i] = z
+        splats[i, S_Z] = z
         if not z > NEAR_PLANE:
             return
         _jacobian(x, y, z, fx, fy, lim_x, lim_y, jac)
@@ -318,26 +327,27 @@ def _project_one(
         if r <= 0:
             return
         radii[i] = r
-        means2d[i, 0] = u
-        means2d[i, 1] = v
-        conics[i, 0] = c / det
-        conics[i, 1] = -b / det
-        conics[i, 2] = a / det
+        tx0, tx1, ty0, ty1 = _tile_rect(u, v, r, width, height)
+        rects[i, 0] = tx0
+        rects[i, 1] = tx1
+        rects[i, 2] = ty0
+        rects[i, 3] = ty1
         op = 1.0 / (1.0 + math.exp(-logits[i]))
         if antialiased:
             det0 = c00 * c11 - b * b
             op *= math.sqrt(max(det0 / det, 0.0) + 1e-30)
-        opacities[i] = op
         dx = means[i, 0] - campos[0]
         dy = means[i, 1] - campos[1]
         dz = means[i, 2] - campos[2]
         norm = max(math.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
         _sh_basis(dx / norm, dy / norm, dz / norm, n_coeffs, basis)
+        row = splats[i]
         for ch in range(3):
             acc = 0.5
             for k in range(n_coeffs):
                 acc += basis[k] * sh[i, k, ch]
-            colours[i, ch] = max(acc, 0.0)
+            row[S_R + ch] = max(acc, 0.0)
+        _pack_row(row, u, v, c / det, -b / det, a / det, op)
 
 
 # -- 2. tile binning and depth order ----------------------------------------------
@@ -352,19 +362,77 @@ def _tile_rect(u, v, r, width, height):
     last_y = min(math.floor(v + r), height - 1.0)
     if first_x > width - 1 or first_y > height - 1 or last_x < 0 or last_y < 0 or r <= 0:
         return 0, -1, 0, -1
-    return (int(first_x // TILE), int(last_x // TILE), int(first_y // TILE), int(last_y // TILE))
+    # whole non-negative numbers here: integer division (a float // is a call to fmod; the
+    # four of them cost ~1 ms per 20k Gaussians)
+    return (int(first_x) // TILE, int(last_x) // TILE, int(first_y) // TILE, int(last_y) // TILE)
+
+
+_RADIX_BITS = 11  # digits of the depth sort: 6 passes over 64-bit keys, 2048 buckets
 
 
 @njit(cache=True, error_model="numpy")
-def bin_tiles(order, means2d, radii, width, height, tiles_x, tiles_y):
+def depth_order(radii, splats):
+    """The visible Gaussians (radius > 0) by increasing depth ``splats[:, S_Z]``, ties by index.
+
+    The same order as ``numpy.argsort(depth[visible], kind="stable")``: an LSD
+    radix sort (stable) of the depths' bit patterns, which order as the values do
+    for positive floats (a visible Gaussian has z > 0.2). Passes whose digit is
+    the same for every key (the exponent's, mostly) are skipped. ~4× faster than
+    numpy's stable sort at 20k Gaussians, and no Python between projection and binning.
+    """
+    n = radii.shape[0]
+    n_vis = 0
+    for i in range(n):
+        if radii[i] > 0:
+            n_vis += 1
+    depth = np.empty(n_vis)
+    order = np.empty(n_vis, dtype=np.int64)
+    j = 0
+    for i in range(n):
+        if radii[i] > 0:
+            depth[j] = splats[i, S_Z]
+            order[j] = i
+            j += 1
+    keys = depth.view(np.uint64)
+    tmp_keys = np.empty_like(keys)
+    tmp_order = np.empty_like(order)
+    n_buckets = 1 << _RADIX_BITS
+    mask = np.uint64(n_buckets - 1)
+    counts = np.empty(n_buckets, dtype=np.int64)
+    for shift in range(0, 64, _RADIX_BITS):
+        sh = np.uint64(shift)
+        counts[:] = 0
+        for j in range(n_vis):
+            counts[(keys[j] >> sh) & mask] += 1
+        if n_vis == 0 or counts[(keys[0] >> sh) & mask] == n_vis:
+            continue  # one digit value: this pass would not move anything
+        total = 0
+        for d in range(n_buckets):
+            c = counts[d]
+            counts[d] = total
+            total += c
+        for j in range(n_vis):
+            d = (keys[j] >> sh) & mask
+            tmp_keys[counts[d]] = keys[j]
+            tmp_order[counts[d]] = order[j]
+            counts[d] += 1
+        keys, tmp_keys = tmp_keys, keys
+        order, tmp_order = tmp_order, order
+    return order
+
+
+@njit(cache=True, error_model="numpy")
+def bin_tiles(order, rects, tiles_x, tiles_y):
     """Per-tile lists of Gaussians in ``order`` (depth order) by counting sort.
 
-    Returns (offsets of shape (tiles + 1,), Gaussian ids of shape (M,)).
+    ``rects`` (N, 4): each Gaussian's inclusive tile range (tx0, tx1, ty0, ty1)
+    from :func:`project_forward` (:func:`_tile_rect`). Returns (offsets of shape
+    (tiles + 1,), Gaussian ids of shape (M,)).
     """
     n_tiles = tiles_x * tiles_y
     counts = np.zeros(n_tiles + 1, dtype=np.int64)
     for g in order:
-        tx0, tx1, ty0, ty1 = _tile_rect(means2d[g, 0], means2d[g, 1], radii[g], width, height)
+        tx0, tx1, ty0, ty1 = rects[g, 0], rects[g, 1], rects[g, 2], rects[g, 3]
         for ty in range(ty0, ty1 + 1):
             for tx in range(tx0, tx1 + 1):
                 counts[ty * tiles_x + tx + 1] += 1
@@ -372,7 +440,7 @@ def bin_tiles(order, means2d, radii, width, height, tiles_x, tiles_y):
     fill = offsets[:-1].copy()
     gids = np.empty(offsets[-1], dtype=np.int64)
     for g in order:
-        tx0, tx1, ty0, ty1 = _tile_rect(means2d[g, 0], means2d[g, 1], radii[g], width, height)
+        tx0, tx1, ty0, ty1 = rects[g, 0], rects[g, 1], rects[g, 2], rects[g, 3]
         for ty in range(ty0, ty1 + 1):
             for tx in range(tx0, tx1 + 1):
                 t = ty * tiles_x + tx
@@ -384,50 +452,37 @@ def bin_tiles(order, means2d, radii, width, height, tiles_x, tiles_y):
 # -- 3. compositing --------------------------------------------------------------
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
-def pack_splats(means2d, conics, colours, opacities, depths, radii):
-    """The per-Gaussian constants of the compositing, one contiguous row of ``N_SPLAT`` each.
+@njit(cache=True, inline="always", error_model="numpy")
+def _pack_row(row, u, v, a, b, c, op):
+    """Fill a Gaussian's row of the compositing's table (colour and depth are written by the caller).
 
-    Computed once per Gaussian instead of once per (tile, Gaussian) intersection,
-    and read from one row (two cache lines) instead of five arrays: 2D mean,
-    conic, α₀ and ln α₀, the level 2·ln(255·α₀) of the α ≥ 1/255 ellipse
-    dᵀΣ'⁻¹d ≤ level and its half height and half width (negative, so no row is
-    visited, when α₀ < 1/255), the row step e^(−c) and column factor e^(−b) of
-    :func:`_start_lanes`, colour and depth.
+    The per-Gaussian constants of the compositing, computed once per Gaussian
+    instead of once per (tile, Gaussian) intersection, and read from one row (two
+    cache lines): 2D mean, conic (a, b, c), α₀ and ln α₀, the level
+    2·ln(255·α₀) of the α ≥ 1/255 ellipse dᵀΣ'⁻¹d ≤ level and its half height and
+    half width (negative, so no row is visited, when α₀ < 1/255), the row step
+    e^(−c) and column factor e^(−b) of :func:`_start_lanes`.
     """
-    n = means2d.shape[0]
-    splats = np.zeros((n, N_SPLAT))
-    for i in prange(n):
-        if radii[i] <= 0:
-            continue
-        a, b, c = conics[i, 0], conics[i, 1], conics[i, 2]
-        op = opacities[i]
-        level = 0.0
-        hy = -1.0
-        hx = -1.0
-        if op >= ALPHA_MIN:
-            level = 2.0 * math.log(op / ALPHA_MIN)
-            det = a * c - b * b
-            hy = math.sqrt(max(level * a / det, 0.0)) + BOX_MARGIN
-            hx = math.sqrt(max(level * c / det, 0.0)) + BOX_MARGIN
-        row = splats[i]
-        row[S_U] = means2d[i, 0]
-        row[S_V] = means2d[i, 1]
-        row[S_A] = a
-        row[S_B] = b
-        row[S_C] = c
-        row[S_OP] = op
-        row[S_LOP] = math.log(op) if op > 0.0 else -1e300
-        row[S_LEVEL] = level
-        row[S_HY] = hy
-        row[S_HX] = hx
-        row[S_QY] = math.exp(-c)
-        row[S_S] = math.exp(-b)
-        row[S_R] = colours[i, 0]
-        row[S_G] = colours[i, 1]
-        row[S_BL] = colours[i, 2]
-        row[S_Z] = depths[i]
-    return splats
+    level = 0.0
+    hy = -1.0
+    hx = -1.0
+    if op >= ALPHA_MIN:
+        level = 2.0 * math.log(op / ALPHA_MIN)
+        det = a * c - b * b
+        hy = math.sqrt(max(level * a / det, 0.0)) + BOX_MARGIN
+        hx = math.sqrt(max(level * c / det, 0.0)) + BOX_MARGIN
+    row[S_U] = u
+    row[S_V] = v
+    row[S_A] = a
+    row[S_B] = b
+    row[S_C] = c
+    row[S_OP] = op
+    row[S_LOP] = math.log(op) if op > 0.0 else -1e300
+    row[S_LEVEL] = level
+    row[S_HY] = hy
+    row[S_HX] = hx
+    row[S_QY] = math.exp(-c)
+    row[S_S] = math.exp(-b)
 
 
 @intrinsic
@@ -843,7 +898,12 @@ def _composite_backward_tile(
 
 @njit(cache=True, error_model="numpy")
 def reduce_intersections(gids, g_isect, n):
-    """Σ of the intersection rows per Gaussian, in list order (deterministic), (n, N_GRAD)."""
+    """Σ of the intersection rows per Gaussian, in list order (deterministic), (n, N_GRAD).
+
+    Serial: it reads the rows in order and keeps the per-Gaussian sums in cache
+    (~1.4 ms at 20k Gaussians); a parallel version (two fixed halves) cost more
+    wall time than it saved whenever the second core was busy.
+    """
     out = np.zeros((n, N_GRAD))
     for k in range(gids.shape[0]):
         g = gids[k]
@@ -869,8 +929,11 @@ def project_backward(
     stages (Σ → scale and rotation, SH coefficients) skipped; the pose's share is
     the same.
 
-    ``g_view_rows`` (N, 12) holds each Gaussian's share of ∂L/∂[R | t] (row-major
-    3 × 4), ``g_campos_rows`` (N, 3) of ∂L/∂(camera centre); the caller sums them.
+    ``g_view_rows`` (``n_pose_chunks(N)``, 12) receives each chunk of ``_CHUNK``
+    Gaussians' share of ∂L/∂[R | t] (row-major 3 × 4, summed in index order),
+    ``g_campos_rows`` (``n_pose_chunks(N)``, 3) of ∂L/∂(camera centre); the caller sums
+    the chunks' rows (a fixed partition: the same bytes for any number of threads;
+    summing N rows of 12 in numpy cost ~0.8 ms of a 20k tracking iteration).
     """
     n = means.shape[0]
     lim_x = FOV_CLAMP * width / (2.0 * fx)
@@ -880,12 +943,16 @@ def project_backward(
         scratch = np.empty((8, 3, 3))
         basis = np.empty(16)
         g_basis = np.empty(16)
+        for c in range(12):
+            g_view_rows[chunk, c] = 0.0
+        for c in range(3):
+            g_campos_rows[chunk, c] = 0.0
         for i in range(chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK)):
             _project_one_backward(
                 i, means, quats, log_scales, logits, sh, n_coeffs, view, campos,
-                fx, fy, antialiased, lim_x, lim_y, radii, g2d, params,
-                g_means, g_quats, g_log_scales, g_logits, g_sh, g_view_rows, g_campos_rows,
-                scratch, basis, g_basis,
+                fx, fy, antialiased, lim_x, lim_y, radii, g2d[i], params,
+                g_means, g_quats, g_log_scales, g_logits, g_sh,
+                g_view_rows[chunk], g_campos_rows[chunk], scratch, basis, g_basis,
             )  # fmt: skip
 
 
@@ -922,15 +989,14 @@ def _quat_backward(quats, i, g_rg, g_quats):
 def _project_one_backward(
     i, means, quats, log_scales, logits, sh, n_coeffs, view, campos,
     fx, fy, antialiased, lim_x, lim_y, radii, g2d, params,
-    g_means, g_quats, g_log_scales, g_logits, g_sh, g_view_rows, g_campos_rows,
+    g_means, g_quats, g_log_scales, g_logits, g_sh, g_view, g_campos,
     scratch, basis, g_basis,
 ):  # fmt: skip
+    """One Gaussian of :func:`project_backward`; adds its pose shares to ``g_view`` (12,)
+    and ``g_campos`` (3,)."""
     if True:
         for c in range(3):
             g_means[i, c] = 0.0
-            g_campos_rows[i, c] = 0.0
-        for c in range(12):
-            g_view_rows[i, c] = 0.0
         if params:  # without, these are not read (and may be empty)
             for c in range(3):
                 g_log_scales[i, c] = 0.0
@@ -954,8 +1020,8 @@ def _project_one_backward(
         b = c01
         c = c11 + LOW_PASS
         det = a * c - b * b
-        gu, gv, g_ca, g_cb, g_cc = g2d[i, 0], g2d[i, 1], g2d[i, 2], g2d[i, 3], g2d[i, 4]
-        g_op, g_z = g2d[i, 8], g2d[i, 9]
+        gu, gv, g_ca, g_cb, g_cc = g2d[0], g2d[1], g2d[2], g2d[3], g2d[4]
+        g_op, g_z = g2d[8], g2d[9]
 
         # opacity: α₀ = sigmoid(o) [· comp]
         sig = 1.0 / (1.0 + math.exp(-logits[i]))
@@ -1012,7 +1078,7 @@ def _project_one_backward(
         gj12 = gt[1, 0] * view[2, 0] + gt[1, 1] * view[2, 1] + gt[1, 2] * view[2, 2]
         for p_ in range(3):
             for q in range(3):
-                g_view_rows[i, 4 * p_ + q] += jac[0, p_] * gt[0, q] + jac[1, p_] * gt[1, q]
+                g_view[4 * p_ + q] += jac[0, p_] * gt[0, q] + jac[1, p_] * gt[1, q]
         # J(x, y, z) with tx, ty = clamp(x/z), clamp(y/z)
         zi = 1.0 / z
         gx = 0.0
@@ -1036,12 +1102,12 @@ def _project_one_backward(
         for q in range(3):
             g_means[i, q] += view[0, q] * gx + view[1, q] * gy + view[2, q] * gz
         for q in range(3):
-            g_view_rows[i, q] += gx * means[i, q]
-            g_view_rows[i, 4 + q] += gy * means[i, q]
-            g_view_rows[i, 8 + q] += gz * means[i, q]
-        g_view_rows[i, 3] += gx
-        g_view_rows[i, 7] += gy
-        g_view_rows[i, 11] += gz
+            g_view[q] += gx * means[i, q]
+            g_view[4 + q] += gy * means[i, q]
+            g_view[8 + q] += gz * means[i, q]
+        g_view[3] += gx
+        g_view[7] += gy
+        g_view[11] += gz
 
         # Σ = M·Mᵀ, M = R(q)·diag(s): ∂M = 2·∂Σ·M
         g_rg = scratch[5]  # gt is no longer needed
@@ -1069,7 +1135,7 @@ def _project_one_backward(
             acc = 0.5
             for k in range(n_coeffs):
                 acc += basis[k] * sh[i, k, ch]
-            g_col[ch] = g2d[i, 5 + ch] if acc >= 0.0 else 0.0
+            g_col[ch] = g2d[5 + ch] if acc >= 0.0 else 0.0
         for k in range(n_coeffs):
             g_basis[k] = 0.0
             for ch in range(3):
@@ -1087,9 +1153,14 @@ def _project_one_backward(
         g_means[i, 0] += gdx
         g_means[i, 1] += gdy
         g_means[i, 2] += gdz
-        g_campos_rows[i, 0] = -gdx
-        g_campos_rows[i, 1] = -gdy
-        g_campos_rows[i, 2] = -gdz
+        g_campos[0] -= gdx
+        g_campos[1] -= gdy
+        g_campos[2] -= gdz
+
+
+def n_pose_chunks(n: int) -> int:
+    """Rows of :func:`project_backward`'s pose-gradient outputs for ``n`` Gaussians."""
+    return (n + _CHUNK - 1) // _CHUNK
 
 
 def set_threads(n: int) -> None:
