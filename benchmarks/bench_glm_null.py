@@ -12,7 +12,14 @@ with the same design). Printed: the share of long-channel tests with p < 0.05 wi
 response (false positives), and with an injected response of 1 µM (condition A) the
 share detected (power).
 
-Run: ``.venv/bin/python benchmarks/bench_glm_null.py [--seeds 3] [--minutes 10 30] [--sfreq 10 5]``
+The tests of one recording are not independent (its shared physiology and the
+short-channel regressor reach every channel), so a cell of a few recordings is a
+clustered sample: the share per recording is printed too for AR-IRLS, with the
+variance of t over all its null tests (1 when the SE are right) and a cluster
+bootstrap interval of the share (recordings resampled).
+
+Run: ``.venv/bin/python benchmarks/bench_glm_null.py [--seeds 3] [--minutes 10 30] [--sfreq 10 5]
+[--methods ols ar ar-irls] [--no-mne-nirs]``
 """
 
 from __future__ import annotations
@@ -56,6 +63,9 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--minutes", type=float, nargs="+", default=[10.0, 30.0])
     parser.add_argument("--sfreq", type=float, nargs="+", default=[10.0, 5.0])
+    parser.add_argument("--methods", nargs="+", default=["ols", "ar", "ar-irls"],
+                        choices=["ols", "ar", "ar-irls"])
+    parser.add_argument("--no-mne-nirs", action="store_true", help="leave MNE-NIRS run_glm out")
     args = parser.parse_args()
     warnings.filterwarnings("ignore")
     logging.disable(logging.WARNING)
@@ -70,16 +80,18 @@ def main() -> None:
                     raw, events = null_recording(seed, minutes=minutes, sfreq=sfreq, amplitudes=amps)
                     for preset in ("paper", "barker2013"):
                         r = bandpass_like_paper(raw) if preset == "paper" else raw
-                        for method in ("ols", "ar", "ar-irls"):
+                        for method in args.methods:
                             for inference in ("model", "robust"):
                                 cfg = GLMConfig(preset=preset, method=method, inference=inference)
                                 df = fit_glm(r, events, cfg).to_dataframe()
                                 rows.append(df.assign(kind=kind, minutes=minutes, sfreq=sfreq,
                                                       engine=f"nirsflow {method} {inference}",
-                                                      preset=preset))
+                                                      preset=preset, seed=seed))
+                        if args.no_mne_nirs:
+                            continue
                         df = mne_nirs_p(r, events)
                         rows.append(df.assign(kind=kind, minutes=minutes, sfreq=sfreq,
-                                              engine="mne-nirs ar5", preset=preset))
+                                              engine="mne-nirs ar5", preset=preset, seed=seed))
     all_ = pd.concat(rows, ignore_index=True)
     all_ = all_[all_["ch_name"].str.contains("hbo") & ~all_["ch_name"].str.startswith("S4_D4")]
     null = all_[all_.kind == "null"]
@@ -92,6 +104,20 @@ def main() -> None:
     pd.set_option("display.width", 200)
     print(f"hbo, long channels but the bad pair; {args.seeds} seeds per cell; p < 0.05")
     print(table.round(3).to_string())
+    irls = null[null.engine.str.startswith("nirsflow ar-irls")]
+    if irls.empty:
+        return
+    rng = np.random.default_rng(0)
+    print("\nAR-IRLS per recording (share of its null tests with p < 0.05), var(t) over the cell, "
+          "95 % cluster-bootstrap interval of the cell's share (recordings resampled)")
+    for key, cell in irls.groupby(["preset", "engine", "minutes", "sfreq"]):
+        per = cell.groupby("seed")["p"].apply(lambda p: np.mean(p < 0.05))
+        hits = {s: (g["p"] < 0.05).to_numpy() for s, g in cell.groupby("seed")}
+        boot = [np.mean(np.concatenate([hits[s] for s in rng.choice(per.index, per.size)]))
+                for _ in range(2000)]
+        lo, hi = np.percentile(boot, [2.5, 97.5])
+        print(f"{' '.join(map(str, key)):40s} var(t) {cell.t.var():.2f}  CI [{lo:.3f}, {hi:.3f}]  "
+              f"per recording {' '.join(f'{v:.3f}' for v in per)}")
 
 
 if __name__ == "__main__":

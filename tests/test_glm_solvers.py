@@ -293,3 +293,26 @@ def test_ar_irls_in_threads_equals_one_thread(monkeypatch):
     two = fit_ar_irls(X, Y, pmax=10, hac_lags=50)
     for field in ("beta", "cov", "dof", "ar_order", "n_iter"):
         np.testing.assert_array_equal(getattr(one, field), getattr(two, field))
+
+
+def test_ar_fit_of_a_channel_does_not_depend_on_its_batch():
+    """AR-IRLS fits the AR models on chunks of channels (in threads): a channel's
+    coefficients must be the same bytes alone as in any batch, including a batch in
+    which another channel's lag Gram needs a larger ridge."""
+    from nirsflow.glm._ar import _cholesky
+    from nirsflow.glm._arirls import robust_ar_coefficients
+
+    rng = np.random.default_rng(21)
+    e = lfilter([1], [1, -1.2, 0.4], rng.standard_normal((3000, 6)), axis=0)
+    e[rng.random(e.shape) < 0.01] += 8.0  # spikes, for the robust refit's weights
+    for fit in (fit_ar_coefficients, robust_ar_coefficients):
+        coefs, orders = fit(e, pmax=12)
+        for c in range(e.shape[1]):
+            alone, order = fit(e[:, [c]], pmax=12)
+            assert order[0] == orders[c]
+            np.testing.assert_array_equal(alone[0, : order[0]], coefs[c, : orders[c]])
+    good = np.array([[2.0, 0.5], [0.5, 1.0]])
+    almost = np.array([[1.0, 1.0], [1.0, 1.0 - 5e-11]])  # not PD with a 1e-12 ridge, PD with 1e-10
+    both = _cholesky(np.stack([good, almost]))
+    np.testing.assert_array_equal(both[0], _cholesky(good[None])[0])
+    assert_allclose(both[1] @ both[1].T, almost, atol=1e-9)

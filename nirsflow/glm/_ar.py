@@ -67,15 +67,33 @@ def _lag_gram(e: np.ndarray, pmax: int) -> np.ndarray:
     return g
 
 
+_RIDGES = (1e-12, 1e-10, 1e-8, 1e-6)
+
+
 def _cholesky(g: np.ndarray) -> np.ndarray:
-    """Batched Cholesky with a ridge relative to each diagonal entry, grown until it succeeds."""
+    """Batched Cholesky with a ridge relative to each diagonal entry, grown until it succeeds.
+
+    All channels at once with the smallest ridge; if one fails, each channel grows its
+    own ridge, so that a channel's factor never depends on the other channels of the
+    batch (the AR step may run on chunks of channels, :func:`._arirls.fit_ar_irls`).
+    """
+    eye = np.eye(g.shape[-1])
     diag = np.einsum("mii->mi", g)
-    for ridge in (1e-12, 1e-10, 1e-8, 1e-6):
-        try:
-            return np.linalg.cholesky(g + ridge * diag[:, :, None] * np.eye(g.shape[-1]))
-        except np.linalg.LinAlgError:
-            continue
-    raise np.linalg.LinAlgError("AR fit: lag Gram matrix is not positive definite")
+    try:
+        return np.linalg.cholesky(g + _RIDGES[0] * diag[:, :, None] * eye)
+    except np.linalg.LinAlgError:
+        pass
+    out = np.empty_like(g)
+    for c in range(g.shape[0]):
+        for ridge in _RIDGES:
+            try:
+                out[c] = np.linalg.cholesky(g[c] + ridge * diag[c][:, None] * eye)
+                break
+            except np.linalg.LinAlgError:
+                continue
+        else:
+            raise np.linalg.LinAlgError("AR fit: lag Gram matrix is not positive definite")
+    return out
 
 
 def fit_ar_coefficients(

@@ -106,11 +106,12 @@ def robust_ar_coefficients(
     coefs, orders : as :func:`nirsflow.glm._ar.fit_ar_coefficients`
     """
     coefs, _ = fit_ar_coefficients(resid, pmax=pmax, loading=loading)
-    innov = whiten_data(resid, whitening_filters(coefs))
-    mad = np.median(np.abs(innov - np.median(innov, axis=0)), axis=0) / _MAD_NORMAL
+    innov = np.ascontiguousarray(whiten_data(resid, whitening_filters(coefs)).T)  # (m, n)
+    # medians along contiguous rows (a median down the columns of (n, m) is 10x slower)
+    mad = np.median(np.abs(innov - np.median(innov, axis=1)[:, None]), axis=1) / _MAD_NORMAL
     mad = np.where(mad > 0, mad, 1.0)
-    w = tukey_bisquare(innov / (c * mad))
-    return fit_ar_coefficients(w * resid, pmax=pmax, loading=loading)
+    w = tukey_bisquare(innov / (c * mad[:, None]))
+    return fit_ar_coefficients(w.T * resid, pmax=pmax, loading=loading)
 
 
 def _robust_sigma(radj: np.ndarray, s: np.ndarray, h: np.ndarray, c: float, k: int) -> np.ndarray:
@@ -276,7 +277,10 @@ def fit_ar_irls(
     hac_lags : int, optional
         If given, cov and dof are the pooled-correlation sandwich of
         :func:`._hac.hac_covariance` with this largest lag (samples),
-        computed on the last pass's whitened design, residual and weights.
+        computed on the last pass's whitened design, residual and weights;
+        the correlation is pooled over the channels of a chunk that reach
+        their last pass together (pooling over all channels of the call
+        instead changed nothing measurable on the null recordings, docs/glm.md).
 
     Returns
     -------
@@ -314,17 +318,25 @@ def fit_ar_irls(
                     XT[pick], r, w=w[pick], dpsi=bisquare_dpsi(w[pick]), lags=hac_lags
                 )
 
+    coefs = np.zeros((m, max(1, min(pmax, n // 4))))  # AR coefficients, zero-padded
+
+    def ar_piece(sel: np.ndarray) -> None:
+        """AR models of the residuals of channels ``sel`` (per channel, so pieces are independent)."""
+        resid = Y[:, sel] - X @ beta[sel].T
+        if robust_ar:
+            a, orders[sel] = robust_ar_coefficients(resid, pmax=pmax, c=c, loading=ar_loading)
+        else:
+            a, orders[sel] = fit_ar_coefficients(resid, pmax=pmax, loading=ar_loading)
+        coefs[sel] = 0.0
+        coefs[sel, : a.shape[1]] = a
+
     with threads(-(-m // chunk)) as pool:
         for _ in range(max_iter):
             idx = np.flatnonzero(active)
             if idx.size == 0:
                 break
-            resid = Y[:, idx] - X @ beta[idx].T
-            if robust_ar:
-                coefs, orders[idx] = robust_ar_coefficients(resid, pmax=pmax, c=c, loading=ar_loading)
-            else:
-                coefs, orders[idx] = fit_ar_coefficients(resid, pmax=pmax, loading=ar_loading)
+            pool.run(ar_piece, [(idx[i : i + chunk],) for i in range(0, idx.size, chunk)])
             by_order = np.argsort(orders[idx], kind="stable")  # chunks of similar AR order
             locs = [by_order[i : i + chunk] for i in range(0, idx.size, chunk)]
-            pool.run(run_chunk, [(idx[loc], coefs[loc]) for loc in locs])
+            pool.run(run_chunk, [(idx[loc], coefs[idx[loc]]) for loc in locs])
     return SolverResult(beta=beta, cov=cov, dof=dof, ar_order=orders, n_iter=n_iter)

@@ -104,11 +104,14 @@ def _expected_residual_autocovariance(
     """
     lags = gamma.size - 1
     wt = _rfft_weights(nfft) / nfft
-    Qv = solve_triangular(chol, Fv, lower=True, check_finite=False)
+    l_inv = solve_triangular(chol, np.eye(chol.shape[0]), lower=True, check_finite=False)
+    Qv = l_inv @ Fv  # L⁻¹F: one k × k product instead of a triangular solve per bin
     G = _spectral_gram(Qv, np.repeat(spec * wt, 2))  # QᵀVQ
-    t1 = sfft.irfft(_pair_sum((Qv * Qv).sum(axis=0)) * spec, n=nfft)[: lags + 1]
-    t2 = sfft.irfft(_pair_sum((Qv * (G @ Qv)).sum(axis=0)), n=nfft)[: lags + 1]
-    return (n - np.arange(lags + 1)) * gamma - 2.0 * t1 + t2
+    qq = np.einsum("ij,ij->j", Qv, Qv)  # Σ_j |q̂_j|², per re/im entry
+    qgq = np.einsum("ij,ij->j", Qv, G @ Qv)  # Σ_ij (QᵀVQ)_ij q̂_i q̂_j*
+    # both cross-correlation terms in one inverse transform (it is linear)
+    tail = sfft.irfft(_pair_sum(qgq) - 2.0 * _pair_sum(qq) * spec, n=nfft)[: lags + 1]
+    return (n - np.arange(lags + 1)) * gamma + tail
 
 
 def _pair_sum(v: np.ndarray) -> np.ndarray:
