@@ -21,9 +21,10 @@ Parts (``--parts``):
   ``--resolutions``;
 - ``backward``: forward + backward of ``rgb.sum() + depth.sum() + alpha.sum()``
   with all five parameter tensors requiring grad, same grid;
-- ``tracking``: one MonoGS tracking iteration at ``--tracking-size`` (render
-  at the twist-perturbed pose, ``sim.splat.tracking.photometric_loss``, backward
-  to the twist only, Adam step, fold), 320 × 240;
+- ``tracking``: one MonoGS tracking iteration at ``--tracking-size``
+  (``sim.splat.tracking.PoseRefiner.step``, the loop of ``track_frame``: render at
+  the current pose, the fused photometric loss, backward to the pose only, Adam
+  step on the twist, fold), 320 × 240;
 - ``mapping``: one mapping iteration at ``--mapping-size`` (render,
   0.95·L1(rgb) + 0.05·L1(depth), backward to all parameters, Adam step), 320 × 240;
 - ``stages``: process CPU time of each kernel of the ``"cpu"`` backend (one forward
@@ -67,7 +68,7 @@ import torch  # noqa: E402
 
 from sim.splat import Camera, GaussianMap, render, se3_exp  # noqa: E402
 from sim.splat._cpu_kernels import set_threads  # noqa: E402
-from sim.splat.tracking import photometric_loss  # noqa: E402
+from sim.splat.tracking import PoseRefiner  # noqa: E402
 
 PARTS = ("forward", "backward", "tracking", "mapping", "memory", "stages")
 # issue 11's goals on a 2-core machine, wall time per call, s
@@ -203,24 +204,8 @@ def part_tracking(args) -> dict:
     )
 
     def make(backend):
-        pose = start.clone()
-        rho = torch.zeros(3, requires_grad=True)
-        phi = torch.zeros(3, requires_grad=True)
-        opt = torch.optim.Adam([{"params": [rho], "lr": 1e-3}, {"params": [phi], "lr": 3e-3}])
-
-        def step():
-            nonlocal pose
-            opt.zero_grad()
-            out = render(gmap, cam.with_pose(se3_exp(rho, phi) @ pose), backend=backend)
-            loss = photometric_loss(out.rgb, out.alpha, image, rgb_boundary=0.01)
-            loss.backward()
-            opt.step()
-            with torch.no_grad():
-                pose = se3_exp(rho, phi) @ pose
-                rho.zero_()
-                phi.zero_()
-
-        return step
+        # one iteration of track_frame's loop (MonoGS's rates 1e-3 m, 3e-3 rad; no depth prior)
+        return PoseRefiner(gmap, image, cam.with_pose(start), backend=backend).step
 
     return compare(f"tracking iteration N={n} 320x240", make, args)
 
