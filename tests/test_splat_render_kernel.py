@@ -295,6 +295,39 @@ def test_pose_only_backward_equals_the_full_backwards_pose_gradient():
     torch.testing.assert_close(grads[0], grads[1], rtol=1e-6, atol=0.0)
 
 
+@pytest.mark.parametrize("mode", ["classic", "antialiased"])
+def test_tiles_without_depth_gradient_skip_the_depth_terms(mode):
+    # a loss without a depth term (tracking without a depth prior), or with one on the left
+    # tile column only: tiles whose depth gradient is 0 at every pixel leave the depth terms
+    # out of the backward (and pose-only classic also the opacity sum, which only the logits
+    # or the antialiased compensation use); map and pose gradients must stay the reference's
+    scene, pose = _random_scene(41, 40).parameters(), _pose(41)
+    wr, wa = _weights(W, H)
+    left = wa.clone()
+    left[:, 16:] = 0.0
+    bg = torch.tensor((0.1, 0.2, 0.3))
+    for w_depth in (torch.zeros_like(wa), left):
+        for with_map in (True, False):
+            grads = []
+            for dtype, backend in ((torch.float32, "cpu"), (torch.float64, "torch")):
+                g32 = GaussianMap(**{k: v.to(torch.float32) for k, v in scene.items()})
+                gm = GaussianMap(**{k: v.to(dtype) for k, v in g32.parameters().items()})
+                gm = gm.detached(requires_grad=with_map)
+                p = pose.to(torch.float32).to(dtype).requires_grad_(True)
+                out = render(gm, _camera(p), background=bg.to(dtype), mode=mode, backend=backend)
+                wr_, wd_, wa_ = (t.to(dtype) for t in (wr, w_depth, wa))
+                loss = (
+                    (wr_ * out.rgb).sum() + 0.1 * (wd_ * out.depth).sum() + (wa_ * out.alpha).sum()
+                )
+                inputs = [*gm.parameters().values(), p] if with_map else [p]
+                grads.append(torch.autograd.grad(loss, inputs))
+            for name, a, b in zip(NAMES if with_map else ["pose"], *grads):
+                scale = float(b.abs().max())
+                err = float((a.double() - b).abs().max())
+                assert scale > 0.0 or name == "opacity_logits"
+                assert err <= 1e-4 * scale + 1e-9, f"{name}: max error {err:.3g} vs {scale:.3g}"
+
+
 def test_pixels_without_loss_gradient_are_left_out_of_the_backward_walk():
     # tracking's photometric loss masks dark pixels: tiles (and list tails) whose pixels get no
     # gradient are not walked back; the gradients must still be the reference's
@@ -378,6 +411,38 @@ def test_numba_threads_start_with_sleeping_workers_and_the_environment_unchanged
     spins = [line.split("=")[1].strip() for line in res.stderr.splitlines()
              if "GOMP_SPINCOUNT" in line]  # fmt: skip
     assert spins[-1] == "'0'", res.stderr
+
+
+def test_float32_images_written_and_read_by_the_kernels_keep_the_bytes(monkeypatch):
+    # a float32 map's rgb / depth / alpha are written by the compositing kernel as float32 and
+    # their gradients read as float32 (no casts); outputs and every gradient must be the bytes
+    # of the float64 images cast afterwards (the path of other dtypes), with and without a
+    # depth gradient (None: zeros of the image dtype)
+    from sim.splat import _cpu
+
+    gm = GaussianMap(
+        **{k: v.to(torch.float32) for k, v in _random_scene(13, 40).parameters().items()}
+    )
+    pose = _pose(13, torch.float32)
+    wr, wd = _weights(W, H)
+
+    def run(depth_loss):
+        g = gm.detached(requires_grad=True)
+        p = pose.detach().requires_grad_(True)
+        out = render(g, _camera(p), background=torch.tensor((0.1, 0.2, 0.3)), backend="cpu")
+        loss = _loss(out, wr, wd) if depth_loss else (wr * out.rgb).sum() + out.alpha.sum()
+        grads = torch.autograd.grad(loss, [*g.parameters().values(), p])
+        return [out.rgb, out.depth, out.alpha, *grads]
+
+    assert _cpu._image_dtype(torch.float32) == np.float32
+    for depth_loss in (True, False):
+        direct = run(depth_loss)
+        with monkeypatch.context() as m:
+            m.setattr(_cpu, "_image_dtype", lambda dtype: np.dtype(np.float64))
+            cast = run(depth_loss)
+        for a, b in zip(direct, cast):
+            assert a.dtype == b.dtype == torch.float32
+            assert torch.equal(a, b)
 
 
 def test_float32_sh_reaches_the_kernels_uncast_with_the_same_bytes(monkeypatch):

@@ -100,6 +100,29 @@ def _tensor(a: np.ndarray, dtype: torch.dtype) -> Tensor:
     return torch.from_numpy(np.ascontiguousarray(a, dtype=np_dtype))
 
 
+def _image_dtype(dtype: torch.dtype) -> np.dtype:
+    """The numpy dtype the compositing kernels write the images in (and read their gradients in).
+
+    float32 or float64 as the map's dtype: the kernels store each float64 result
+    into a float32 array with the rounding of numpy's (and ``Tensor.to``'s) cast and
+    read float32 gradients exactly, so the bytes are those of float64 images cast
+    afterwards, without the casts (0.3–0.5 ms of a 20k tracking iteration: rgb,
+    depth, alpha and their gradients). Other dtypes: float64, cast by :func:`_tensor`.
+    """
+    return np.dtype(np.float32) if dtype == torch.float32 else np.dtype(np.float64)
+
+
+def _image_grads(grads, dtype: np.dtype, shapes) -> list[np.ndarray]:
+    """The images' gradients as C-contiguous arrays of ``dtype`` (zeros where ``None``)."""
+    if dtype == np.float32 and all(g is None or g.dtype == torch.float32 for g in grads):
+        return [
+            np.zeros(shape, dtype=dtype) if g is None
+            else np.ascontiguousarray(g.detach().resolve_conj().resolve_neg().numpy())
+            for g, shape in zip(grads, shapes)
+        ]  # fmt: skip
+    return [np.zeros(shape) if g is None else _f64(g) for g, shape in zip(grads, shapes)]
+
+
 class _Rasterise(torch.autograd.Function):
     @staticmethod
     def forward(ctx, means, quats, log_scales, logits, sh, view, campos, background, intr, mode):
@@ -121,9 +144,10 @@ class _Rasterise(torch.autograd.Function):
         order = K.depth_order(radii, splats)
         tiles_x, tiles_y = math.ceil(width / K.TILE), math.ceil(height / K.TILE)
         offsets, gids = K.bin_tiles(order, rects, tiles_x, tiles_y)
-        rgb = np.empty((height, width, 3))
-        depth = np.empty((height, width))
-        alpha = np.empty((height, width))
+        img = _image_dtype(means.dtype)
+        rgb = np.empty((height, width, 3), dtype=img)
+        depth = np.empty((height, width), dtype=img)
+        alpha = np.empty((height, width), dtype=img)
         t_final = np.empty((height, width))
         n_used = np.empty((height, width), dtype=np.int64)
         old_chunk = numba.set_parallel_chunksize(
@@ -136,7 +160,7 @@ class _Rasterise(torch.autograd.Function):
         numba.set_parallel_chunksize(old_chunk)
         ctx.arrays = arrays
         ctx.frame = (radii, splats, offsets, gids, t_final, n_used)
-        ctx.meta = (fx, fy, width, height, antialiased, tiles_x, n_coeffs)
+        ctx.meta = (fx, fy, width, height, antialiased, tiles_x, n_coeffs, img)
         ctx.dtypes = [
             t.dtype for t in (means, quats, log_scales, logits, sh, view, campos, background)
         ]
@@ -149,23 +173,21 @@ class _Rasterise(torch.autograd.Function):
     def backward(ctx, g_rgb, g_depth, g_alpha, _g_radii):
         m64, q64, s64, o64, sh64, v64, c64, bg64 = ctx.arrays
         radii, splats, offsets, gids, t_final, n_used = ctx.frame
-        fx, fy, width, height, antialiased, tiles_x, n_coeffs = ctx.meta
+        fx, fy, width, height, antialiased, tiles_x, n_coeffs, img = ctx.meta
         n = m64.shape[0]
         # only the pose (tracking): skip the Gaussians' own parameter gradients
         params = any(ctx.needs_input_grad[:5])
 
-        def grad(t, shape):
-            return np.zeros(shape) if t is None else _f64(t)
-
-        gr = grad(g_rgb, (height, width, 3))
-        gd = grad(g_depth, (height, width))
-        ga = grad(g_alpha, (height, width))
+        gr, gd, ga = _image_grads(
+            (g_rgb, g_depth, g_alpha), img, ((height, width, 3), (height, width), (height, width))
+        )
         g_isect = np.empty((gids.shape[0], K.N_GRAD))
         g_bg_tiles = np.zeros((offsets.shape[0] - 1, 3))
         old_chunk = numba.set_parallel_chunksize(_TILES_PER_TASK)
         K.composite_backward(
             offsets, gids, splats, bg64,
             tiles_x, width, height, t_final, n_used, gr, gd, ga, g_isect, g_bg_tiles,
+            params or antialiased,  # ∂L/∂α₀ feeds the logits, or the pose through the compensation
         )  # fmt: skip
         numba.set_parallel_chunksize(old_chunk)
         g2d = K.reduce_intersections(gids, g_isect, n)

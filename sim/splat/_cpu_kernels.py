@@ -739,22 +739,32 @@ def _composite_forward_tile(
 def composite_backward(
     offsets, gids, splats, background,
     tiles_x, width, height, t_final, n_used, g_rgb, g_depth, g_alpha, g_isect, g_bg_tiles,
+    opacity=True,
 ):  # fmt: skip
-    """Gradients of the compositing, one row of ``N_GRAD`` per intersection into ``g_isect``."""
+    """Gradients of the compositing, one row of ``N_GRAD`` per intersection into ``g_isect``.
+
+    With ``opacity`` False the opacity column (8) is written as 0 instead of
+    ∂L/∂α₀ (the caller needs it only for the opacity logits or the antialiased
+    mode's compensation factor). A tile whose depth gradient is 0 at every pixel
+    skips the depth terms (column 9 is then Σ w·0 = 0 exactly, as computed).
+    """
     n_tiles = offsets.shape[0] - 1
     for tile in prange(n_tiles):
         _composite_backward_tile(
             tile, offsets, gids, splats, background,
             tiles_x, width, height, t_final, n_used, g_rgb, g_depth, g_alpha, g_isect, g_bg_tiles,
+            opacity,
         )  # fmt: skip
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
-def _unblend_row(st, b, nl, qy, cr, cg, cbl, z, pos, dx0):
+def _unblend_row(st, b, nl, qy, cr, cg, cbl, z, pos, dx0, zd, op):
     """Back-to-front step of one row's lanes for list position ``pos``.
 
     Returns the row's Σ over lanes of (g, g·dx, g·dx², w·∂C/∂(r, g, b), w·∂D, ∂α·α₀e^power)
     with g = ∂L/∂power, w = α·T (the caller turns them into ∂L/∂(u, v, conic)).
+    ``zd`` / ``op`` (constants at each call): with False the depth terms (∂D is 0
+    at every pixel of the tile) / the opacity sum are left out (returned as 0).
     """
     g0 = g1 = g2 = 0.0
     s_r = s_g = s_bl = s_z = s_op = 0.0
@@ -770,18 +780,23 @@ def _unblend_row(st, b, nl, qy, cr, cg, cbl, z, pos, dx0):
         t_old = st[O_T + p]
         t_i = t_old * inv  # Tᵢ = Tᵢ₊₁ / (1 − αᵢ)
         st[O_T + p] = t_i if m > 0.0 else t_old
-        gr, gg, gb, gd = st[O_GR + p], st[O_GG + p], st[O_GB + p], st[O_GD + p]
+        gr, gg, gb = st[O_GR + p], st[O_GG + p], st[O_GB + p]
         wt = al * t_i * m
         s_r += wt * gr
         s_g += wt * gg
         s_bl += wt * gb
-        s_z += wt * gd
-        w_i = cr * gr + cg * gg + cbl * gb + z * gd
+        if zd:
+            gd = st[O_GD + p]
+            s_z += wt * gd
+            w_i = cr * gr + cg * gg + cbl * gb + z * gd
+        else:
+            w_i = cr * gr + cg * gg + cbl * gb
         suffix = st[O_S + p]
         g_al = (t_i * w_i - (suffix + st[O_F + p]) * inv) * m
         st[O_S + p] = suffix + w_i * wt
         g_al = g_al if raw <= ALPHA_MAX else 0.0  # α clamped at 0.99: no gradient
-        s_op += g_al * raw
+        if op:
+            s_op += g_al * raw
         g_pow = g_al * al
         dx = dx0 - np.float64(q)
         g0 += g_pow
@@ -790,10 +805,23 @@ def _unblend_row(st, b, nl, qy, cr, cg, cbl, z, pos, dx0):
     return g0, g1, g2, s_r, s_g, s_bl, s_z, s_op
 
 
+@njit(cache=True, inline="always", error_model="numpy", fastmath=_FAST)
+def _unblend_width(st, b, nl, qy, cr, cg, cbl, z, pos, dx0, zd, op):
+    """:func:`_unblend_row` with the window width as a constant (one loop copy per width)."""
+    if nl == 4:
+        return _unblend_row(st, b, np.uint64(4), qy, cr, cg, cbl, z, pos, dx0, zd, op)
+    elif nl == 8:
+        return _unblend_row(st, b, np.uint64(8), qy, cr, cg, cbl, z, pos, dx0, zd, op)
+    elif nl == 12:
+        return _unblend_row(st, b, np.uint64(12), qy, cr, cg, cbl, z, pos, dx0, zd, op)
+    return _unblend_row(st, b, np.uint64(16), qy, cr, cg, cbl, z, pos, dx0, zd, op)
+
+
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
 def _composite_backward_tile(
     tile, offsets, gids, splats, background,
     tiles_x, width, height, t_final, n_used, g_rgb, g_depth, g_alpha, g_isect, g_bg_tiles,
+    opacity,
 ):  # fmt: skip
     """One tile of :func:`composite_backward`.
 
@@ -809,6 +837,7 @@ def _composite_backward_tile(
     start = offsets[tile]
     st = np.zeros(_ST_SIZE)  # pixels outside the image keep list end 0: never visited
     last = 0
+    depth = False  # some pixel of the tile has a depth gradient
     for py in range(y0, y1 + 1):
         for px in range(x0, x1 + 1):
             p = np.uint64((py - y0) * TILE + px - x0)
@@ -822,6 +851,7 @@ def _composite_backward_tile(
             st[O_GG + p] = g_rgb[py, px, 1]
             st[O_GB + p] = g_rgb[py, px, 2]
             st[O_GD + p] = g_depth[py, px]
+            depth |= g_depth[py, px] != 0.0
             st[O_F + p] = tf * (gbg - g_alpha[py, px])
             st[O_UB + p] = n_used[py, px]
             if st[O_GR + p] != 0.0 or st[O_GG + p] != 0.0 or st[O_GB + p] != 0.0:
@@ -860,14 +890,16 @@ def _composite_backward_tile(
             pos = float(j)
             dx0 = u - lane0
             for py in range(py0, py1 + 1):
-                if nl == 4:
-                    r = _unblend_row(st, b, np.uint64(4), qy, cr, cg, cbl, z, pos, dx0)
-                elif nl == 8:
-                    r = _unblend_row(st, b, np.uint64(8), qy, cr, cg, cbl, z, pos, dx0)
-                elif nl == 12:
-                    r = _unblend_row(st, b, np.uint64(12), qy, cr, cg, cbl, z, pos, dx0)
+                # the flags as constants: one loop copy per case, without the unused terms
+                if depth:
+                    if opacity:
+                        r = _unblend_width(st, b, nl, qy, cr, cg, cbl, z, pos, dx0, True, True)
+                    else:
+                        r = _unblend_width(st, b, nl, qy, cr, cg, cbl, z, pos, dx0, True, False)
+                elif opacity:
+                    r = _unblend_width(st, b, nl, qy, cr, cg, cbl, z, pos, dx0, False, True)
                 else:
-                    r = _unblend_row(st, b, np.uint64(16), qy, cr, cg, cbl, z, pos, dx0)
+                    r = _unblend_width(st, b, nl, qy, cr, cg, cbl, z, pos, dx0, False, False)
                 b += _T1
                 g0, g1, g2 = r[0], r[1], r[2]
                 dy = v - py
@@ -882,7 +914,8 @@ def _composite_backward_tile(
                 s_bl += r[5]
                 s_z += r[6]
                 s_op += r[7]
-            s_op /= splats[g, S_OP]
+            if opacity:
+                s_op /= splats[g, S_OP]
         row = g_isect[k]
         row[0] = s_u
         row[1] = s_v
