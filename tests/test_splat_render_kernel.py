@@ -81,8 +81,11 @@ def _assert_kernel_matches_reference(gmap: GaussianMap, pose: torch.Tensor, *, w
     np.testing.assert_array_equal(fast.visible.numpy(), ref.visible.numpy())
     wr, wd = _weights(w, h) if weights is None else weights
     g_fast = torch.autograd.grad(_loss(fast, wr, wd), [*g32.parameters().values(), p32])
-    g_ref = torch.autograd.grad(_loss(ref, wr.double(), wd.double()),
-                                [*g64.parameters().values(), p64])  # fmt: skip
+    loss_ref = _loss(ref, wr.double(), wd.double())
+    if loss_ref.requires_grad:
+        g_ref = torch.autograd.grad(loss_ref, [*g64.parameters().values(), p64])
+    else:  # no Gaussian in view: the reference image is the background, every gradient is 0
+        g_ref = [torch.zeros_like(t) for t in (*g64.parameters().values(), p64)]
     for name, a, b in zip(NAMES, g_fast, g_ref):
         scale = float(b.abs().max())
         err = float((a.double() - b).abs().max())
@@ -95,6 +98,15 @@ def _assert_kernel_matches_reference(gmap: GaussianMap, pose: torch.Tensor, *, w
        mode=st.sampled_from(["classic", "antialiased"]))  # fmt: skip
 def test_float32_kernel_matches_the_reference_on_random_scenes(seed, n, mode):
     _assert_kernel_matches_reference(_random_scene(seed, n), _pose(seed), mode=mode)
+
+
+def test_a_scene_that_draws_no_pixel_gives_zero_gradients():
+    # hypothesis found it (seed 237, n = 1): the one Gaussian is projected (radius > 0) but draws
+    # no pixel, so the reference's output is the background, with no autograd graph; the
+    # kernel's gradients must all be 0 (checked inside, against zeros)
+    gmap = _random_scene(237, 1)
+    fast, _ = _assert_kernel_matches_reference(gmap, _pose(237), mode="classic")
+    assert float(fast.alpha.detach().max()) == 0.0
 
 
 def _grid_map(points: np.ndarray, colours: np.ndarray, sigma: float, opacity: float,
