@@ -261,7 +261,15 @@ def test_frames_arrive_at_ten_per_second(flown):
           + f"; median interval {1e3 * np.median(gaps):.2f} ms, quartiles "
           f"{1e3 * np.percentile(gaps, 25):.1f}/{1e3 * np.percentile(gaps, 75):.1f} ms")
     assert arrivals.size == flown["frames"]
-    assert arrivals.size >= 10 * sim_s - 1  # every rendered frame arrived (one at each 0.1 s, from 0)
+    sent = flown["state"].frame_seq  # the frames the station set on the console
+    assert sent >= 10 * sim_s - 1  # one at each 0.1 s of the trial, from 0
+    # the server sends the newest frame (a live view never queues stale ones), so a frame is lost
+    # only when the next one was set before it went out: when the loop ran ≥ 0.1 s behind the wall
+    # clock and caught up with back-to-back ticks (a loaded CI machine); otherwise every one arrives
+    if flown["late_s"] < 0.1:
+        assert arrivals.size == sent
+    else:
+        assert arrivals.size >= sent - max(1, round(0.01 * sent))
     assert rate >= 9.95
 
 
