@@ -61,15 +61,20 @@ def _start_numba_threads() -> None:
         del os.environ["OMP_WAIT_POLICY"]
 
 
-def _f64(t: Tensor) -> np.ndarray:
-    """A C-contiguous float64 copy (or view, for float64 input) of ``t``.
+def _numpy(t: Tensor, dtype=None) -> np.ndarray:
+    """``t`` as a C-contiguous numpy array (a view where it can be one), cast by numpy to ``dtype``.
 
     Converted by numpy, not ``Tensor.to``: torch runs an element-wise cast over
     more than 32 768 elements on its intra-op thread pool, and on a busy 2-core
     machine waiting for the second thread costs ~4 ms per cast (measured, 20k
     Gaussians: the map's casts 20 ms wall with 2 torch threads, 0.5 ms in numpy).
     """
-    return np.ascontiguousarray(t.detach().resolve_conj().resolve_neg().numpy(), dtype=np.float64)
+    return np.ascontiguousarray(t.detach().resolve_conj().resolve_neg().numpy(), dtype=dtype)
+
+
+def _f64(t: Tensor) -> np.ndarray:
+    """A C-contiguous float64 copy (or view, for float64 input) of ``t`` (:func:`_numpy`)."""
+    return _numpy(t, np.float64)
 
 
 def _sh_array(t: Tensor) -> np.ndarray:
@@ -84,9 +89,7 @@ def _sh_array(t: Tensor) -> np.ndarray:
     not change in place between a forward pass and its backward (mapping steps
     the optimiser after the backward).
     """
-    if t.dtype == torch.float32:
-        return np.ascontiguousarray(t.detach().resolve_conj().resolve_neg().numpy())
-    return _f64(t)
+    return _numpy(t) if t.dtype == torch.float32 else _f64(t)
 
 
 _NUMPY_DTYPES = {torch.float32: np.dtype(np.float32), torch.float64: np.dtype(np.float64)}
@@ -116,8 +119,7 @@ def _image_grads(grads, dtype: np.dtype, shapes) -> list[np.ndarray]:
     """The images' gradients as C-contiguous arrays of ``dtype`` (zeros where ``None``)."""
     if dtype == np.float32 and all(g is None or g.dtype == torch.float32 for g in grads):
         return [
-            np.zeros(shape, dtype=dtype) if g is None
-            else np.ascontiguousarray(g.detach().resolve_conj().resolve_neg().numpy())
+            np.zeros(shape, dtype=dtype) if g is None else _numpy(g)
             for g, shape in zip(grads, shapes)
         ]  # fmt: skip
     return [np.zeros(shape) if g is None else _f64(g) for g, shape in zip(grads, shapes)]

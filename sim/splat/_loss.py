@@ -38,6 +38,8 @@ import torch
 from numba import njit
 from torch import Tensor
 
+from ._cpu import _numpy
+
 __all__ = ["TrackingTarget", "tracking_loss"]
 
 
@@ -158,10 +160,10 @@ class TrackingTarget:
         known = (depth.detach() > 0).to(dtype) if use_depth else None
         return cls(
             shape=(int(image.shape[0]), int(image.shape[1])),
-            image=_array(image.to(dtype)).reshape(-1),
-            mask=_array(mask).reshape(-1),
-            depth_prior=_array(depth.detach().to(dtype)).reshape(-1) if use_depth else None,
-            known=_array(known).reshape(-1) if use_depth else None,
+            image=_numpy(image.to(dtype)).reshape(-1),
+            mask=_numpy(mask).reshape(-1),
+            depth_prior=_numpy(depth.detach().to(dtype)).reshape(-1) if use_depth else None,
+            known=_numpy(known).reshape(-1) if use_depth else None,
             n_mask=int(mask.sum()),
             n_known=int(known.sum()) if use_depth else 0,
             depth_weight=float(depth_weight) if use_depth else 0.0,
@@ -171,10 +173,6 @@ class TrackingTarget:
     @property
     def use_depth(self) -> bool:
         return self.depth_prior is not None
-
-
-def _array(t: Tensor) -> np.ndarray:
-    return np.ascontiguousarray(t.detach().resolve_conj().resolve_neg().numpy())
 
 
 class _TrackingLoss(torch.autograd.Function):
@@ -237,7 +235,7 @@ class _TrackingLoss(torch.autograd.Function):
 
 
 def _flat(t: Tensor, np_dtype: np.dtype) -> np.ndarray:
-    return np.ascontiguousarray(_array(t), dtype=np_dtype).reshape(-1)
+    return _numpy(t, np_dtype).reshape(-1)
 
 
 def tracking_loss(rgb: Tensor, depth: Tensor, alpha: Tensor, target: TrackingTarget) -> Tensor:
