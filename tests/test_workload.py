@@ -25,7 +25,7 @@ from nirsflow.io.trial_log import (
     ViewpointStream,
 )
 from sim.physio.config import DemandConfig, WorkloadConfig
-from sim.physio.demands import RESOURCES, demands_from_counts, demands_from_log
+from sim.physio.demands import RESOURCES, demands_from_counts, demands_from_log, visible
 from sim.physio.workload import draw_participant, recruitment, trial_workload
 
 HZ = 10.0
@@ -123,14 +123,91 @@ def test_hidden_margins_are_read_from_what_the_log_says_the_view_showed():
         assert a.info["margins_seen"] == b.info["margins_seen"] == "log"
         assert b.mean()["visual_spatial"] - a.mean()["visual_spatial"] == pytest.approx(
             CFG.hidden_margin_weight * near, rel=1e-6)
-    # the open sectors cost nothing whether seen or not; the vertical sectors are not counted
+    # the open sectors cost nothing whether seen or not; the vertical sectors count like the others
     top_and_bottom = np.ones(8)
     top_and_bottom[6:] = 0.2
     unseen = np.zeros(8, bool)
     assert mean_of(make_log(sector_clear=top_and_bottom, seen=unseen), "visual_spatial") == pytest.approx(
-        mean_of(make_log(seen=unseen), "visual_spatial"), rel=1e-12)
+        mean_of(make_log(seen=unseen), "visual_spatial") + CFG.hidden_margin_weight * 2 * near, rel=1e-6)
     # a log without the topic falls back on the view's geometry
     assert demands_from_log(make_log(sector_clear=left_wall), CFG, sfreq=HZ).info["margins_seen"] == "geometry"
+
+
+def hidden_cost(sector_clear, **kw):
+    """Visual-spatial demand of a log with these sector clearances minus that of open water."""
+    return (mean_of(make_log(sector_clear=sector_clear, **kw), "visual_spatial")
+            - mean_of(make_log(**kw), "visual_spatial"))
+
+
+def test_a_hidden_floor_below_the_vehicle_counts_when_the_log_says_it_was_not_seen():
+    # only the bottom sector (index 7) is near: 0.25 m → (1 − 0.25) / 1 = 0.75 near
+    floor = np.ones(8)
+    floor[7] = 0.25
+    near = (CFG.near_m - 0.25) / CFG.near_m
+    not_seen, seen = np.ones(8, bool), np.ones(8, bool)
+    not_seen[7] = False
+    for viewpoint in (None, (0.0, 2.0, 2.0), (0.0, 2.0, -2.0)):  # onboard; DAVS above; below
+        assert hidden_cost(floor, viewpoint=viewpoint, seen=not_seen) == pytest.approx(
+            CFG.hidden_margin_weight * near, rel=1e-6)
+        assert hidden_cost(floor, viewpoint=viewpoint, seen=seen) == pytest.approx(0.0, abs=1e-12)
+    # the top sector (index 6) alike
+    ceiling = np.ones(8)
+    ceiling[6] = 0.25
+    not_seen = np.ones(8, bool)
+    not_seen[6] = False
+    assert hidden_cost(ceiling, seen=not_seen) == pytest.approx(CFG.hidden_margin_weight * near, rel=1e-6)
+
+
+def test_geometric_fallback_vertical_rule_against_hand_values():
+    # straight up and straight down; a camera pitch (elevation above the vehicle) per row
+    yaw = np.array([np.nan, np.nan, math.radians(20.0)])
+    elev = np.array([math.pi / 2, -math.pi / 2, 0.0])
+    pitch = np.radians([-45.0, 0.0, 30.0, 90.0])
+    rel = np.full(4, math.pi / 2)  # the camera on the vehicle's left
+    # onboard 80° × 60°: nothing straight above or below is in view; ±20° ahead is
+    got = visible(yaw, rel, pitch, onboard=True, cfg=CFG, sector_elevation=elev)
+    np.testing.assert_array_equal(got, np.tile([0.0, 0.0, 1.0], (4, 1)))
+    # a 180° vertical field reaches the poles (a 100° one still does not)
+    wide = DemandConfig(onboard_vfov_deg=180.0)
+    np.testing.assert_array_equal(visible(yaw, rel, pitch, onboard=True, cfg=wide,
+                                          sector_elevation=elev)[:, :2], np.ones((4, 2)))
+    mid = DemandConfig(onboard_vfov_deg=100.0)
+    np.testing.assert_array_equal(visible(yaw, rel, pitch, onboard=True, cfg=mid,
+                                          sector_elevation=elev)[:, :2], np.zeros((4, 2)))
+    # DAVS: the facing rule with c = ±sin pitch, (c − cos 150°)/(1 − cos 150°) clipped to [0, 1]
+    got = visible(yaw, rel, pitch, onboard=False, cfg=CFG, sector_elevation=elev)
+    cos_max = math.cos(math.radians(CFG.davs_hidden_angle_deg))
+    s = math.sqrt(0.5)
+    share = [max(0.0, (c - cos_max) / (1.0 - cos_max)) for c in (-s, 0.0, 0.5, 1.0)]
+    np.testing.assert_allclose(got[:, 0], share, atol=1e-12)
+    np.testing.assert_allclose(got[:, 0], [0.08516, 0.46410, 0.73205, 1.0], atol=1e-5)  # by hand
+    np.testing.assert_allclose(got[:, 1], [0.84304, 0.46410, 0.19615, 0.0], atol=1e-5)
+    # the sector around the hull keeps its rule: facing (yaw 70° off the camera) or looking down
+    facing = (math.cos(math.radians(70.0)) - cos_max) / (1.0 - cos_max)
+    np.testing.assert_allclose(got[:, 2], [facing, facing, max(facing, 0.5), 1.0], atol=1e-12)
+
+
+def test_geometric_fallback_counts_top_and_bottom_in_a_log_without_margins_seen():
+    near = (CFG.near_m - 0.25) / CFG.near_m
+    w = CFG.hidden_margin_weight
+    floor, ceiling = np.ones(8), np.ones(8)
+    floor[7] = ceiling[6] = 0.25
+    # onboard camera: neither is ever in view
+    assert hidden_cost(floor) == pytest.approx(w * near, rel=1e-6)
+    assert hidden_cost(ceiling) == pytest.approx(w * near, rel=1e-6)
+    # DAVS camera 2 m left and 2 m above (pitch 45°): the ceiling gap faces it (c = sin 45°),
+    # the floor lies mostly behind the hull (c = −sin 45°); shares 0.843 and 0.085 by hand
+    above = (0.0, 2.0, 2.0)
+    assert hidden_cost(ceiling, viewpoint=above) == pytest.approx(w * near * (1 - 0.843039), rel=1e-5)
+    assert hidden_cost(floor, viewpoint=above) == pytest.approx(w * near * (1 - 0.085164), rel=1e-5)
+    # from 2 m below, the other way round; from level, both seen in profile (share 0.464)
+    below = (0.0, 2.0, -2.0)
+    assert hidden_cost(floor, viewpoint=below) == pytest.approx(w * near * (1 - 0.843039), rel=1e-5)
+    assert hidden_cost(ceiling, viewpoint=below) == pytest.approx(w * near * (1 - 0.085164), rel=1e-5)
+    assert hidden_cost(floor, viewpoint=(0.0, 2.0, 0.0)) == pytest.approx(
+        w * near * (1 - 0.464102), rel=1e-5)
+    assert demands_from_log(make_log(sector_clear=floor, viewpoint=above), CFG,
+                            sfreq=HZ).info["margins_seen"] == "geometry"
 
 
 def test_mental_rotation_costs_the_davs_view():

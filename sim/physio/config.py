@@ -37,6 +37,7 @@ class DemandConfig(StrictModel):
     far_m: float = Field(3.0, gt=0.0)  # clearances beyond it count as open water
     near_m: float = Field(1.0, gt=0.0)  # a sector margin within it is "near"
     onboard_hfov_deg: float = Field(80.0, gt=0.0, le=360.0)  # the onboard camera (paper III)
+    onboard_vfov_deg: float = Field(60.0, gt=0.0, le=180.0)  # its vertical field (80° × 60°)
     davs_hidden_angle_deg: float = Field(150.0, gt=90.0, le=180.0)
     hidden_margin_weight: float = Field(0.5, ge=0.0)
     rotation_weight: float = Field(0.5, ge=0.0)  # a 180° view-vehicle yaw costs this much

@@ -9,11 +9,12 @@ session clock, and the trial outcomes the engagement model judges success from:
     v / W of the corridor the vehicle moves through (Accot & Zhai 1997:
     steering time ∝ path length / width, so the index accrues at v/W per
     second), with W = 2 · the smallest logged clearance; (b) hidden margins:
-    near walls (sector clearances of ``/haptics/intensity``, logged for every
-    modality) in directions the watched view did not show — read from the
-    log's ``/view/margins_seen`` (what the synthetic operator's view showed
-    of each sector at each log tick), or, in a log without it (a person
-    flew, an older log), from the view's geometry (:func:`visible`); (c) mental
+    near surfaces (sector clearances of ``/haptics/intensity``, logged for
+    every modality; all eight sectors, the top and bottom ones included) in
+    directions the watched view did not show — read from the log's
+    ``/view/margins_seen`` (what the synthetic operator's view showed of
+    each sector at each log tick), or, in a log without it (a person flew,
+    an older log), from the view's geometry (:func:`visible`); (c) mental
     rotation between the view's heading and the vehicle's (Shepard & Metzler
     1971: time ∝ angle; ÷ the person's ``rotation_skill`` from the log's
     traits), zero for the onboard camera, and the yaw between the
@@ -52,7 +53,7 @@ import numpy as np
 
 from .config import DemandConfig
 
-__all__ = ["RESOURCES", "DemandSeries", "demands_from_counts", "demands_from_log"]
+__all__ = ["RESOURCES", "DemandSeries", "demands_from_counts", "demands_from_log", "visible"]
 
 #: The demand channels, in a fixed order.
 RESOURCES = ("visual_spatial", "spatial_wm", "decision", "tactile", "time_pressure")
@@ -60,6 +61,8 @@ RESOURCES = ("visual_spatial", "spatial_wm", "decision", "tactile", "time_pressu
 #: Body-frame yaw (rad) of the eight haptic sectors (``sim.haptics`` layout, N = 8:
 #: front_left, left, rear_left, rear_right, right, front_right, top, bottom); NaN: vertical.
 _SECTOR_YAW = np.radians([20.0, 90.0, 160.0, -160.0, -90.0, -20.0, np.nan, np.nan])
+#: Body-frame elevation (rad) of the same sectors: 0 for the six around the hull, ±90° top/bottom.
+_SECTOR_ELEVATION = np.radians([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 90.0, -90.0])
 
 
 @dataclass(frozen=True)
@@ -133,28 +136,78 @@ def _route_progress(pos: np.ndarray, centerline: np.ndarray) -> np.ndarray:
 
 
 def visible(sector_yaw: np.ndarray, view_yaw_rel: np.ndarray, view_pitch: np.ndarray,
-            *, onboard: bool, cfg: DemandConfig) -> np.ndarray:
-    """Share (0-1) of each horizontal sector's margin the watched view shows, (n, n_sectors).
+            *, onboard: bool, cfg: DemandConfig,
+            sector_elevation: np.ndarray | None = None) -> np.ndarray:
+    """Share (0-1) of each sector's margin the watched view shows, (n, n_sectors).
 
     The geometric stand-in for logs without ``/view/margins_seen`` (a person
     flew the trial, or the log predates the topic); a synthetic trial's log
     says what the view showed and is read instead.
 
-    Onboard camera: a sector is seen when its direction lies inside the
-    camera's horizontal field of view. DAVS camera: seen in proportion to how
-    far its direction faces the camera (cos of the angle between the sector
-    and the vehicle→camera direction, mapped from ``davs_hidden_angle_deg`` to
-    0°), and wholly when the camera looks down from above (sin of its pitch).
+    Parameters
+    ----------
+    sector_yaw : ndarray (n_sectors,)
+        Body-frame yaw of each sector's direction, rad (NaN: a vertical sector).
+    view_yaw_rel, view_pitch : ndarray (n,)
+        Direction from the vehicle to the DAVS camera: yaw relative to the
+        vehicle's heading and elevation above its horizontal plane, rad
+        (ignored for the onboard camera).
+    onboard : bool
+        The onboard camera (else the DAVS camera).
+    cfg : DemandConfig
+    sector_elevation : ndarray (n_sectors,), optional
+        Body-frame elevation of each sector's direction, rad: 0 around the
+        hull, +π/2 the top sector, −π/2 the bottom one (default: all 0, and
+        a NaN yaw counts as the rear).
+
+    Notes
+    -----
+    Onboard camera (fixed to the vehicle, looking forward, no tilt): a
+    sector is seen when its direction lies inside the camera's field of
+    view, |yaw| ≤ ``onboard_hfov_deg``/2 and |elevation| ≤
+    ``onboard_vfov_deg``/2. The surface straight above or below the vehicle
+    (elevation ±90°) is outside any field of view narrower than 180°
+    vertically, so with the 80° × 60° camera the top and bottom margins are
+    never seen.
+
+    DAVS camera: every sector is seen in proportion to how far its direction
+    faces the camera — the cos c of the angle between the sector's direction
+    and the vehicle→camera direction, mapped linearly from
+    c = cos(``davs_hidden_angle_deg``) (0: the hull hides the margin) to
+    c = 1 (1: the camera looks straight at it). Around the hull c is the cos
+    of the yaw between the sector and the camera, and a sector is also seen
+    wholly when the camera looks down from above (sin of its pitch: the
+    gaps beside the hull are then in plain view). For the top and bottom
+    sectors (±z) c = ±sin of the camera's pitch: a level camera sees both
+    gaps in profile, as it sees a side gap at 90° (share
+    −cos 150°/(1 − cos 150°) = 0.46 with the default angle); from above the
+    top gap faces it and the floor below the hull is hidden as the far side
+    of the hull is; from below the other way round. One rule, one angle, for
+    all eight sectors.
     """
-    yaw = np.nan_to_num(sector_yaw[None, :], nan=np.pi)
+    yaw = np.asarray(sector_yaw, float)
+    elev = (np.zeros(yaw.shape) if sector_elevation is None
+            else np.asarray(sector_elevation, float))
+    vertical = np.isclose(np.abs(elev), np.pi / 2)
+    yaw = np.nan_to_num(yaw, nan=np.pi)[None, :]
+    n = len(view_yaw_rel)
     if onboard:
-        half = np.radians(cfg.onboard_hfov_deg) / 2.0
-        return (np.abs(_wrap(yaw)) <= half).astype(float) * np.ones((len(view_yaw_rel), 1))
+        half_h = np.radians(cfg.onboard_hfov_deg) / 2.0
+        half_v = np.radians(cfg.onboard_vfov_deg) / 2.0
+        # a vertical direction has no yaw: it is in view when the vertical field reaches it
+        in_fov = (((np.abs(_wrap(yaw[0])) <= half_h) | vertical)
+                  & (np.abs(elev) <= half_v + 1e-12))
+        return in_fov.astype(float)[None, :] * np.ones((n, 1))
     cos_max = np.cos(np.radians(cfg.davs_hidden_angle_deg))
     c = np.cos(_wrap(yaw - view_yaw_rel[:, None]))
     facing = np.clip((c - cos_max) / (1.0 - cos_max), 0.0, 1.0)
-    down = np.clip(np.sin(view_pitch), 0.0, 1.0)[:, None]
-    return np.maximum(facing, down)
+    sin_pitch = np.sin(np.asarray(view_pitch, float))[:, None]
+    down = np.clip(sin_pitch, 0.0, 1.0)
+    around = np.maximum(facing, down)
+    # top (+z) / bottom (−z): the same facing rule, c = ±sin pitch
+    c_vert = np.sign(elev)[None, :] * sin_pitch
+    overhead = np.clip((c_vert - cos_max) / (1.0 - cos_max), 0.0, 1.0)
+    return np.where(vertical[None, :], overhead, around)
 
 
 def _held(t_src: np.ndarray, x: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -220,16 +273,17 @@ def demands_from_log(log, cfg: DemandConfig, *, sfreq: float,
         sec_clear = _resample(hp.t, np.minimum(np.nan_to_num(hp.clearance, posinf=cfg.far_m),
                                                cfg.far_m), t)
         near = np.clip((cfg.near_m - sec_clear) / cfg.near_m, 0.0, 1.0)
-        horiz = np.isfinite(_SECTOR_YAW)
         ms = getattr(log, "margins_seen", None)
         if ms is not None and ms.t.size and ms.seen.shape[1] == n_sec:
             # what the operator's view showed of each sector, held between log ticks
-            seen = _held(ms.t, ms.seen.astype(float), t)[:, horiz]
+            seen = _held(ms.t, ms.seen.astype(float), t)
             seen_from = "log"
         else:  # no /view/margins_seen (a person flew, an older log): the view's geometry
-            seen = visible(_SECTOR_YAW[horiz], rel_yaw, pitch, onboard=onboard, cfg=cfg)
+            seen = visible(_SECTOR_YAW, rel_yaw, pitch, onboard=onboard, cfg=cfg,
+                           sector_elevation=_SECTOR_ELEVATION)
             seen_from = "geometry"
-        hidden = (near[:, horiz] * (1.0 - seen)).sum(axis=1)
+        # every sector, the top and bottom ones included
+        hidden = (near * (1.0 - seen)).sum(axis=1)
     else:
         hidden = np.zeros(t.size)
         seen_from = "none"
