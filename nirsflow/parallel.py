@@ -23,8 +23,44 @@ from .errors import UserError
 
 __all__ = ["executor_for", "map_ordered"]
 
-_BLAS_LIMIT = None  # kept alive in each worker: threadpoolctl restores the limits when dropped
-_THREAD_CAP = threading.local()  # the cap _Capped keeps alive in each worker thread
+_BLAS_LIMIT = None  # the worker's limiter, kept (it holds the limits it replaced)
+_THREAD_CAP = threading.local()  # the limiter _Capped keeps in each worker thread
+_CAP_LOCK = threading.Lock()  # one task thread at a time sets and checks the cap
+
+
+def _blas_above(n_threads: int) -> bool:
+    """Whether a loaded BLAS would use more than ``n_threads`` threads now."""
+    from threadpoolctl import threadpool_info
+
+    return any(i["num_threads"] > n_threads for i in threadpool_info() if i["user_api"] == "blas")
+
+
+def cap_blas(n_threads: int):
+    """At most ``n_threads`` BLAS/OpenMP threads in this process, checked; the limiter.
+
+    Since threadpoolctl 3.8 only one Python thread at a time (the
+    "controlling thread", the first to set a limit outside a ``with`` block
+    and until it clears it) may change OpenBLAS's process-wide thread count,
+    and a call from any other thread is silently ignored. A cap set from a
+    task thread of a Dask worker can therefore be a no-op: another task
+    thread took control and has not set its limit yet (the race that failed
+    CI once), or a thread that is still alive left control behind. So the cap
+    is set under a lock, read back, and where it did not take, control is
+    taken over (``OpenBLASController.clear_controlling_thread(force=True)``)
+    and it is set again. The cap is meant for the whole worker process.
+    """
+    import threadpoolctl
+    from threadpoolctl import threadpool_limits
+
+    with _CAP_LOCK:
+        limiter = threadpool_limits(limits=n_threads)
+        if _blas_above(n_threads):
+            openblas = getattr(threadpoolctl, "OpenBLASController", None)
+            clear = getattr(openblas, "clear_controlling_thread", None)
+            if clear is not None:
+                clear(force=True)
+                limiter = threadpool_limits(limits=n_threads)
+        return limiter
 
 
 def limit_blas(n_threads: int) -> None:
@@ -35,12 +71,10 @@ def limit_blas(n_threads: int) -> None:
     one thread per worker. The worker also exits with its parent.
     """
     global _BLAS_LIMIT
-    from threadpoolctl import threadpool_limits
-
     from .io.workers import die_with_parent
 
     die_with_parent()  # a killed command leaves no worker behind
-    _BLAS_LIMIT = threadpool_limits(limits=n_threads)
+    _BLAS_LIMIT = cap_blas(n_threads)
 
 
 class _Capped:
@@ -62,9 +96,7 @@ class _Capped:
         self.fn, self.n_threads = fn, n_threads
 
     def __call__(self, x):
-        from threadpoolctl import threadpool_limits
-
-        _THREAD_CAP.limit = threadpool_limits(limits=self.n_threads)
+        _THREAD_CAP.limit = cap_blas(self.n_threads)
         return self.fn(x)
 
 

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import os
+import threading
 
+import numpy as np  # noqa: F401  (loads its OpenBLAS, which the cap tests read)
 import pytest
+import threadpoolctl
+from threadpoolctl import threadpool_info, threadpool_limits
 
 from cli.analyse_study import build_parser
 from nirsflow.errors import UserError
-from nirsflow.parallel import executor_for, map_ordered
+from nirsflow.parallel import cap_blas, executor_for, map_ordered
 
 
 def _blas_threads(x):
@@ -39,6 +43,41 @@ def test_dask_cluster_gives_the_same_ordered_results_one_blas_thread_per_task():
             out = map_ordered(_blas_threads, list(range(5)), ex, desc="t")
     assert [r[0] for r in out] == [0, 1, 4, 9, 16]
     assert all(r[1] is None or r[1] == 1 for r in out)
+
+
+def _openblas_threads() -> list[int]:
+    return [i["num_threads"] for i in threadpool_info() if i["internal_api"] == "openblas"]
+
+
+def test_the_cap_takes_while_another_live_thread_controls_openblas():
+    """threadpoolctl >= 3.8 ignores a limit set from any Python thread but the one that
+    last took control of OpenBLAS's process-wide pool; the cap must still take."""
+    if not _openblas_threads():
+        pytest.skip("no OpenBLAS loaded")
+    original = threadpool_info()
+    took, done = threading.Event(), threading.Event()
+
+    def controller():
+        threadpool_limits(limits=2)  # outside a with-block: this thread keeps control
+        took.set()
+        done.wait(30)
+
+    t = threading.Thread(target=controller, daemon=True)
+    t.start()
+    try:
+        assert took.wait(30)
+        assert max(_openblas_threads()) == 2
+        cap_blas(1)
+        assert _openblas_threads() and max(_openblas_threads()) == 1
+    finally:
+        done.set()
+        t.join(30)
+        openblas = getattr(threadpoolctl, "OpenBLASController", None)
+        if openblas is not None and hasattr(openblas, "clear_controlling_thread"):
+            openblas.clear_controlling_thread(force=True)
+        threadpool_limits(limits=original)
+        if openblas is not None and hasattr(openblas, "clear_controlling_thread"):
+            openblas.clear_controlling_thread(force=True)
 
 
 def test_bad_workers_and_unreachable_scheduler_are_user_errors():
