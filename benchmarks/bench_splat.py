@@ -63,6 +63,7 @@ from collections.abc import Callable
 # cores from the thread doing the work. An explicit OMP_WAIT_POLICY is kept.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
+import numba  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
@@ -314,12 +315,15 @@ def part_stages(args) -> None:
     tiles_x, tiles_y = math.ceil(w / K.TILE), math.ceil(h / K.TILE)
     st: dict[str, object] = {}
 
-    def project():  # projection, SH colour and the compositing's table
+    none = np.empty((0, K.N_CONST))
+    fixed = K.map_constants(q, s, o)  # a map held fixed (tracking): Σ and α₀ once
+
+    def project(consts=none):  # projection, SH colour and the compositing's table
         st["radii"] = radii = np.empty(n, dtype=np.int64)
         st["splats"] = splats = np.empty((n, K.N_SPLAT))
         st["rects"] = rects = np.empty((n, 4), dtype=np.int64)
         K.project_forward(m, q, s, o, sh, 16, view, campos, cam.fx, cam.fy, cam.cx, cam.cy,
-                          w, h, False, radii, splats, rects)  # fmt: skip
+                          w, h, False, radii, splats, rects, consts)  # fmt: skip
 
     def depth_sort():
         st["order"] = K.depth_order(st["radii"], st["splats"])
@@ -339,20 +343,23 @@ def part_stages(args) -> None:
                              tiles_x, w, h, st["img"][3], st["img"][4], np.ones((h, w, 3)),
                              np.ones((h, w)), np.ones((h, w)), gi,
                              np.zeros((offsets.shape[0] - 1, 3)))  # fmt: skip
-        st["g2d"] = K.reduce_intersections(gids, gi, n)
+        st["g2d"] = K.reduce_intersections(gids, gi, n, numba.get_num_threads())
 
-    def project_back(params=True):
+    def project_back(params=True, consts=none):
         outs = (np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty(n),
                 np.empty(sh.shape), np.empty((K.n_pose_chunks(n), 12)),
                 np.empty((K.n_pose_chunks(n), 3)))  # fmt: skip
         K.project_backward(m, q, s, o, sh, 16, view, campos, cam.fx, cam.fy, w, h, False,
-                           st["radii"], st["g2d"], params, *outs)  # fmt: skip
+                           st["radii"], st["g2d"], params, *outs, consts)  # fmt: skip
 
-    stages = [("project + table", project), ("depth sort", depth_sort),
+    stages = [("project + table", project),
+              ("project + table, fixed map", lambda: project(fixed)), ("depth sort", depth_sort),
               ("tile binning", tile_binning), ("composite", composite),
               ("composite backward + reduce", composite_back),
               ("project backward", project_back),
-              ("project backward, pose only", lambda: project_back(False))]  # fmt: skip
+              ("project backward, pose only", lambda: project_back(False)),
+              ("project backward, pose only, fixed map",
+               lambda: project_back(False, fixed))]  # fmt: skip
     for _, fn in stages:
         fn()  # JIT / cache load
     for threads in sorted({1, args.threads}):

@@ -481,3 +481,87 @@ def test_float32_sh_reaches_the_kernels_uncast_with_the_same_bytes(monkeypatch):
     cast = run()
     for a, b in zip(uncast, cast):
         assert torch.equal(a, b)
+
+
+@pytest.mark.parametrize("mode", ["classic", "antialiased"])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_fixed_map_constants_give_the_same_bytes(mode, dtype):
+    # tracking renders one fixed map ~100 times: Σ and the opacity terms read from
+    # fixed_map_constants must give the bytes of computing them in the pass, images and
+    # the pose gradient alike (the pose-only backward reads them too)
+    from sim.splat._cpu import fixed_map_constants
+
+    scene = GaussianMap(**{k: v.to(dtype) for k, v in _random_scene(11, 40).parameters().items()})
+    consts = fixed_map_constants(scene)
+    sig = torch.sigmoid(scene.opacity_logits.double()).numpy()
+    np.testing.assert_allclose(consts[:, 9], sig, rtol=1e-15)  # α₀, against torch
+    sigma = GaussianMap(**{k: v.double() for k, v in scene.parameters().items()}).covariances()
+    np.testing.assert_allclose(consts[:, :9].reshape(-1, 3, 3), sigma.numpy(), rtol=1e-12)
+    bg = torch.tensor((0.1, 0.2, 0.3), dtype=dtype)
+    wr, wd = _weights(W, H)
+    outs = []
+    for c in (None, consts):
+        p = _pose(11, dtype).requires_grad_(True)
+        out = render(scene, _camera(p), background=bg, mode=mode, constants=c)
+        (g,) = torch.autograd.grad(_loss(out, wr.to(dtype), wd.to(dtype)), [p])
+        outs.append([out.rgb.detach(), out.depth.detach(), out.alpha.detach(), out.radii, g])
+    assert float(outs[0][4].abs().max()) > 0.0
+    for a, b in zip(*outs):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="fixed_map_constants"):
+        render(scene, _camera(_pose(11, dtype)), constants=consts[:-1])
+
+
+def test_a_faint_gaussian_is_binned_only_where_it_can_show():
+    # α₀ = 0.05: α ≥ 1/255 only inside dᵀΣ'⁻¹d ≤ 2·ln(255·0.05) = 5.1, well inside the
+    # 3σ square (d² ≤ 9 round the largest axis) that sets the radius; an elongated one
+    # (20:1) leaves most of that square's tiles out. Every tile with a pixel where the
+    # Gaussian reaches 1/255 (brute force over the pixels, numpy) must still be listed.
+    from sim.splat import _cpu_kernels as K
+    from sim.splat._cpu import _f64
+
+    w, h = 160, 128
+    gm = GaussianMap(
+        means=torch.tensor([[0.1, -0.05, 3.0]], dtype=torch.float64),
+        quats=torch.tensor([[np.cos(0.35), 0.0, 0.0, np.sin(0.35)]], dtype=torch.float64),
+        log_scales=torch.log(torch.tensor([[0.6, 0.03, 0.03]], dtype=torch.float64)),
+        opacity_logits=torch.logit(torch.tensor([0.05], dtype=torch.float64)),
+        sh=torch.zeros(1, 16, 3, dtype=torch.float64),
+    )
+    cam = Camera(fx=100.0, fy=100.0, cx=(w - 1) / 2, cy=(h - 1) / 2, width=w, height=h,
+                 world_to_camera=torch.eye(4, dtype=torch.float64))  # fmt: skip
+    radii = np.empty(1, dtype=np.int64)
+    splats = np.empty((1, K.N_SPLAT))
+    rects = np.empty((1, 4), dtype=np.int64)
+    arrays = [_f64(t) for t in gm.parameters().values()]
+    K.project_forward(*arrays, 16, _f64(cam.world_to_camera), _f64(cam.centre), cam.fx, cam.fy,
+                      cam.cx, cam.cy, w, h, False, radii, splats, rects,
+                      np.empty((0, K.N_CONST)))  # fmt: skip
+    u, v = splats[0, K.S_U], splats[0, K.S_V]
+    a, b, cc, op = (splats[0, K.S_A], splats[0, K.S_B], splats[0, K.S_C], splats[0, K.S_OP])
+    ys, xs = np.mgrid[0:h, 0:w]
+    dx, dy = u - xs, v - ys
+    alpha = op * np.exp(-0.5 * (a * dx * dx + cc * dy * dy) - b * dx * dy)
+    shown = {(y // 16, x // 16) for y, x in zip(*np.nonzero(alpha >= 1 / 255))}
+    tx0, tx1, ty0, ty1 = rects[0]
+    listed = {(ty, tx) for ty in range(ty0, ty1 + 1) for tx in range(tx0, tx1 + 1)}
+    assert shown and shown <= listed
+    r = radii[0]  # the 3σ square's tiles, as binned before
+    square = ((min(int(np.floor(u + r)), w - 1) // 16 - max(int(np.ceil(u - r)), 0) // 16 + 1)
+              * (min(int(np.floor(v + r)), h - 1) // 16 - max(int(np.ceil(v - r)), 0) // 16 + 1))
+    assert len(listed) < 0.7 * square
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 50), m=st.integers(0, 400),
+       parts=st.integers(1, 7))  # fmt: skip
+def test_the_parallel_reduction_sums_in_list_order_for_any_number_of_parts(seed, n, m, parts):
+    from sim.splat import _cpu_kernels as K
+
+    rng = np.random.default_rng(seed)
+    gids = rng.integers(0, n, m)
+    rows = rng.standard_normal((m, K.N_GRAD)) * 10.0 ** rng.integers(-8, 8, (m, 1))
+    serial = np.zeros((n, K.N_GRAD))
+    for k in range(m):  # the serial order every Gaussian's sum must follow
+        serial[gids[k]] += rows[k]
+    np.testing.assert_array_equal(K.reduce_intersections(gids, rows, n, parts), serial)

@@ -25,7 +25,7 @@ from . import _cpu_kernels as K
 from ._camera import Camera
 from ._gaussians import GaussianMap
 
-__all__ = ["rasterise_cpu"]
+__all__ = ["rasterise_cpu", "fixed_map_constants"]
 
 _TILES_PER_TASK = 4  # dynamic schedule of the tile loops
 
@@ -127,7 +127,8 @@ def _image_grads(grads, dtype: np.dtype, shapes) -> list[np.ndarray]:
 
 class _Rasterise(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, means, quats, log_scales, logits, sh, view, campos, background, intr, mode):
+    def forward(ctx, means, quats, log_scales, logits, sh, view, campos, background, intr, mode,
+                consts):
         fx, fy, cx, cy, width, height = intr
         antialiased = mode == "antialiased"
         arrays = [
@@ -141,7 +142,7 @@ class _Rasterise(torch.autograd.Function):
         rects = np.empty((n, 4), dtype=np.int64)
         K.project_forward(
             m64, q64, s64, o64, sh64, n_coeffs, v64, c64,
-            fx, fy, cx, cy, width, height, antialiased, radii, splats, rects,
+            fx, fy, cx, cy, width, height, antialiased, radii, splats, rects, consts,
         )  # fmt: skip
         order = K.depth_order(radii, splats)
         tiles_x, tiles_y = math.ceil(width / K.TILE), math.ceil(height / K.TILE)
@@ -163,6 +164,7 @@ class _Rasterise(torch.autograd.Function):
         ctx.arrays = arrays
         ctx.frame = (radii, splats, offsets, gids, t_final, n_used)
         ctx.meta = (fx, fy, width, height, antialiased, tiles_x, n_coeffs, img)
+        ctx.consts = consts
         ctx.dtypes = [
             t.dtype for t in (means, quats, log_scales, logits, sh, view, campos, background)
         ]
@@ -192,7 +194,7 @@ class _Rasterise(torch.autograd.Function):
             params or antialiased,  # ∂L/∂α₀ feeds the logits, or the pose through the compensation
         )  # fmt: skip
         numba.set_parallel_chunksize(old_chunk)
-        g2d = K.reduce_intersections(gids, g_isect, n)
+        g2d = K.reduce_intersections(gids, g_isect, n, numba.get_num_threads())
         g_means = np.empty((n, 3))
         m = n if params else 0  # pose only: the map's own gradients are not written
         g_quats = np.empty((m, 4))
@@ -204,7 +206,7 @@ class _Rasterise(torch.autograd.Function):
         K.project_backward(
             m64, q64, s64, o64, sh64, n_coeffs, v64, c64,
             fx, fy, width, height, antialiased, radii, g2d, params,
-            g_means, g_quats, g_scales, g_logits, g_sh, g_view_rows, g_campos_rows,
+            g_means, g_quats, g_scales, g_logits, g_sh, g_view_rows, g_campos_rows, ctx.consts,
         )  # fmt: skip
         g_view = np.zeros((4, 4))
         g_view[:3, :] = g_view_rows.sum(0).reshape(3, 4)
@@ -214,13 +216,39 @@ class _Rasterise(torch.autograd.Function):
             _tensor(g, dt) if need else None
             for g, dt, need in zip(grads, ctx.dtypes, ctx.needs_input_grad[:8])
         ]
-        return (*out, None, None)
+        return (*out, None, None, None)
+
+
+_NO_CONSTANTS = np.empty((0, K.N_CONST))
+
+
+def fixed_map_constants(gmap: GaussianMap) -> np.ndarray:
+    """The pose-independent per-Gaussian constants of ``gmap`` (Σ, α₀, its logarithms), (N, 12).
+
+    For a map rendered many times unchanged at different poses (tracking: ~100
+    renders of one fixed map per frame), :func:`rasterise_cpu` given them skips
+    those stages of the projection and of the pose-only backward, with the same
+    bytes (:func:`._cpu_kernels.map_constants`). They describe ``gmap`` as it is
+    now: recompute after any change to its quaternions, scales or opacities.
+    """
+    return K.map_constants(_f64(gmap.quats), _f64(gmap.log_scales), _f64(gmap.opacity_logits))
 
 
 def rasterise_cpu(
-    gmap: GaussianMap, camera: Camera, background: Tensor, mode: str
+    gmap: GaussianMap, camera: Camera, background: Tensor, mode: str,
+    constants: np.ndarray | None = None,
 ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-    """rgb (H, W, 3), depth (H, W), alpha (H, W) and radii (N,) int64 of ``gmap`` seen by ``camera``."""
+    """rgb (H, W, 3), depth (H, W), alpha (H, W) and radii (N,) int64 of ``gmap`` seen by ``camera``.
+
+    ``constants``: :func:`fixed_map_constants` of ``gmap`` (optional; the same outputs).
+    """
+    if constants is None:
+        constants = _NO_CONSTANTS
+    elif constants.shape != (len(gmap), K.N_CONST) or constants.dtype != np.float64:
+        raise ValueError(
+            f"constants must be fixed_map_constants(gmap), float64 ({len(gmap)}, {K.N_CONST}); "
+            f"got {constants.dtype} {constants.shape}"
+        )
     _start_numba_threads()
     dtype = gmap.means.dtype
     view = camera.world_to_camera.to(dtype)
@@ -228,5 +256,5 @@ def rasterise_cpu(
             int(camera.width), int(camera.height))  # fmt: skip
     return _Rasterise.apply(
         gmap.means, gmap.quats, gmap.log_scales, gmap.opacity_logits, gmap.sh,
-        view, camera.centre.to(dtype), background, intr, mode,
+        view, camera.centre.to(dtype), background, intr, mode, constants,
     )  # fmt: skip

@@ -14,7 +14,10 @@ gradients), written as loops:
    antialiased). It writes the compositing's per-Gaussian constants
    (:func:`_pack_row`: α ≥ 1/255 footprint level, half height and half width,
    ln α₀, e^(−c), e^(−b), colour, depth) once per Gaussian, not once per
-   intersection, in one contiguous row each.
+   intersection, in one contiguous row each, and the Gaussian's tiles: those of
+   the 3σ square that its α ≥ 1/255 box reaches (:func:`_ellipse_tiles`). For a
+   map held fixed over many renders (tracking) Σ and the opacity terms can be
+   read from :func:`map_constants` instead (the same bytes).
 2. ``depth_order`` (radix sort of the visible Gaussians' depths) and
    ``bin_tiles``: counting sort of the depth-ordered visible Gaussians into
    16 × 16 tiles (each tile's list is then in depth order, ties by index), from
@@ -27,7 +30,8 @@ gradients), written as loops:
    Tᵢ = Tᵢ₊₁/(1 − αᵢ) and the suffix sum Sᵢ = Σⱼ>ᵢ wⱼαⱼTⱼ (wⱼ = cⱼ·∂L/∂C + zⱼ·∂L/∂D),
    ∂L/∂αᵢ = Tᵢwᵢ − (Sᵢ + T_final·(bg·∂L/∂C − ∂L/∂A))/(1 − αᵢ); then through
    power to the 2D mean and conic. One gradient row per (tile, Gaussian)
-   intersection, summed per Gaussian serially (same bytes every run).
+   intersection, summed per Gaussian in list order (``reduce_intersections``,
+   parallel over ranges of Gaussians: the same bytes for any thread count).
 5. ``project_backward`` (parallel over Gaussians): conic → Σ' → (J, W, Σ) →
    (p, q, s) → (μ, q, log s, pose), SH → (coefficients, view direction → μ,
    camera centre); with ``params`` False (only the pose needs a gradient, as in
@@ -68,6 +72,8 @@ from numba.extending import intrinsic
 
 __all__ = [
     "N_GRAD",
+    "N_CONST",
+    "map_constants",
     "project_forward",
     "depth_order",
     "bin_tiles",
@@ -216,8 +222,8 @@ def _camera_point(means, i, view):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _cov2d(quats, log_scales, i, view, jac, rg, m, t, sigma):
-    """Fill R(q), M = R·diag(s), T = J·W, Σ = M·Mᵀ; return (Σ'₀₀, Σ'₀₁, Σ'₁₁) before the low-pass."""
+def _sigma3d(quats, log_scales, i, rg, m, sigma):
+    """Fill R(q), M = R·diag(s) and Σ = M·Mᵀ of Gaussian ``i``."""
     qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
     qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     _rotmat(qw / qn, qx / qn, qy / qn, qz / qn, rg)
@@ -227,6 +233,11 @@ def _cov2d(quats, log_scales, i, view, jac, rg, m, t, sigma):
     for a in range(3):
         for b in range(3):
             sigma[a, b] = m[a, 0] * m[b, 0] + m[a, 1] * m[b, 1] + m[a, 2] * m[b, 2]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _cov2d_of(sigma, view, jac, t):
+    """Fill T = J·W; return (Σ'₀₀, Σ'₀₁, Σ'₁₁) = T·Σ·Tᵀ before the low-pass."""
     for r in range(2):
         for b in range(3):
             t[r, b] = jac[r, 0] * view[0, b] + jac[r, 1] * view[1, b] + jac[r, 2] * view[2, b]
@@ -239,6 +250,19 @@ def _cov2d(quats, log_scales, i, view, jac, rg, m, t, sigma):
             c01 += t[0, a] * sigma[a, b] * t[1, b]
             c11 += t[1, a] * sigma[a, b] * t[1, b]
     return c00, c01, c11
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _cov2d(quats, log_scales, i, view, jac, rg, m, t, sigma, consts):
+    """Σ of Gaussian ``i`` (from ``consts`` when it holds the map's rows, else computed, filling
+    R(q) and M), then :func:`_cov2d_of`."""
+    if consts.shape[0] > i:
+        for a in range(3):
+            for b in range(3):
+                sigma[a, b] = consts[i, 3 * a + b]
+    else:
+        _sigma3d(quats, log_scales, i, rg, m, sigma)
+    return _cov2d_of(sigma, view, jac, t)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -262,10 +286,48 @@ def _jacobian(x, y, z, fx, fy, lim_x, lim_y, jac):
 # -- 1. projection -------------------------------------------------------------
 
 
+# columns of a fixed map's per-Gaussian constants (:func:`map_constants`): Σ row-major (0–8),
+# α₀ = sigmoid(o), ln α₀, the α ≥ 1/255 level 2·ln(255·α₀)
+C_OP, C_LOP, C_LEVEL = 9, 10, 11
+N_CONST = 12
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def map_constants(quats, log_scales, logits):
+    """The pose-independent per-Gaussian constants of a fixed map, (N, ``N_CONST``).
+
+    Σ = R(q)·diag(eˢ)²·R(q)ᵀ, α₀ = sigmoid(o) and its two logarithms the
+    compositing's table holds (:func:`_opacity_logs`), computed by the same
+    code as in :func:`project_forward` and :func:`project_backward`, so a pass
+    given them (``consts``) produces the same bytes as one without. Tracking
+    renders one fixed map ~100 times per frame: these are a third of the
+    projection's transcendental calls (3 exp, 1 sqrt of Σ; the sigmoid's exp;
+    2 logs) and its 3 × 3 products.
+    """
+    n = quats.shape[0]
+    out = np.empty((n, N_CONST))
+    n_chunks = (n + _CHUNK - 1) // _CHUNK
+    for chunk in prange(n_chunks):
+        rg = np.empty((3, 3))
+        m = np.empty((3, 3))
+        sigma = np.empty((3, 3))
+        for i in range(chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK)):
+            _sigma3d(quats, log_scales, i, rg, m, sigma)
+            for a in range(3):
+                for b in range(3):
+                    out[i, 3 * a + b] = sigma[a, b]
+            op = 1.0 / (1.0 + math.exp(-logits[i]))
+            level, lop = _opacity_logs(op)
+            out[i, C_OP] = op
+            out[i, C_LOP] = lop
+            out[i, C_LEVEL] = level
+    return out
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def project_forward(
     means, quats, log_scales, logits, sh, n_coeffs, view, campos,
-    fx, fy, cx, cy, width, height, antialiased, radii, splats, rects,
+    fx, fy, cx, cy, width, height, antialiased, radii, splats, rects, consts,
 ):  # fmt: skip
     """Project N Gaussians into ``radii`` (N,) (0 = culled), the compositing's table and tiles.
 
@@ -273,6 +335,8 @@ def project_forward(
     only the depth column ``S_Z`` is written for a culled Gaussian); ``rects``
     (N, 4) int: the inclusive tile range (tx0, tx1, ty0, ty1) of :func:`_tile_rect`
     (empty for a culled Gaussian), so the serial binning reads 32 bytes per Gaussian.
+    ``consts``: the map's :func:`map_constants` (N rows), or an empty (0, ``N_CONST``)
+    array to compute them here.
     """
     n = means.shape[0]
     lim_x = FOV_CLAMP * width / (2.0 * fx)
@@ -289,7 +353,7 @@ def project_forward(
             _project_one(
                 i, means, quats, log_scales, logits, sh, n_coeffs, view, campos,
                 fx, fy, cx, cy, width, height, antialiased, lim_x, lim_y,
-                radii, splats, rects, jac, rg, m, t, sigma, basis,
+                radii, splats, rects, jac, rg, m, t, sigma, basis, consts,
             )  # fmt: skip
 
 
@@ -297,7 +361,7 @@ def project_forward(
 def _project_one(
     i, means, quats, log_scales, logits, sh, n_coeffs, view, campos,
     fx, fy, cx, cy, width, height, antialiased, lim_x, lim_y,
-    radii, splats, rects, jac, rg, m, t, sigma, basis,
+    radii, splats, rects, jac, rg, m, t, sigma, basis, consts,
 ):  # fmt: skip
     if True:
         radii[i] = 0
@@ -310,7 +374,7 @@ def _project_one(
         if not z > NEAR_PLANE:
             return
         _jacobian(x, y, z, fx, fy, lim_x, lim_y, jac)
-        c00, c01, c11 = _cov2d(quats, log_scales, i, view, jac, rg, m, t, sigma)
+        c00, c01, c11 = _cov2d(quats, log_scales, i, view, jac, rg, m, t, sigma, consts)
         a = c00 + LOW_PASS
         b = c01
         c = c11 + LOW_PASS
@@ -327,15 +391,15 @@ def _project_one(
         if r <= 0:
             return
         radii[i] = r
-        tx0, tx1, ty0, ty1 = _tile_rect(u, v, r, width, height)
-        rects[i, 0] = tx0
-        rects[i, 1] = tx1
-        rects[i, 2] = ty0
-        rects[i, 3] = ty1
-        op = 1.0 / (1.0 + math.exp(-logits[i]))
+        cached = consts.shape[0] > i
+        op = consts[i, C_OP] if cached else 1.0 / (1.0 + math.exp(-logits[i]))
         if antialiased:
             det0 = c00 * c11 - b * b
             op *= math.sqrt(max(det0 / det, 0.0) + 1e-30)
+        if cached and not antialiased:
+            level, lop = consts[i, C_LEVEL], consts[i, C_LOP]
+        else:
+            level, lop = _opacity_logs(op)
         dx = means[i, 0] - campos[0]
         dy = means[i, 1] - campos[1]
         dz = means[i, 2] - campos[2]
@@ -347,7 +411,14 @@ def _project_one(
             for k in range(n_coeffs):
                 acc += basis[k] * sh[i, k, ch]
             row[S_R + ch] = max(acc, 0.0)
-        _pack_row(row, u, v, c / det, -b / det, a / det, op)
+        _pack_row(row, u, v, c / det, -b / det, a / det, op, level, lop)
+        tx0, tx1, ty0, ty1 = _tile_rect(u, v, r, width, height)
+        # only the tiles the α ≥ 1/255 box reaches (see _ellipse_tiles)
+        ex0, ex1, ey0, ey1 = _ellipse_tiles(u, v, row[S_HX], row[S_HY], width, height)
+        rects[i, 0] = max(tx0, ex0)
+        rects[i, 1] = min(tx1, ex1)
+        rects[i, 2] = max(ty0, ey0)
+        rects[i, 3] = min(ty1, ey1)
 
 
 # -- 2. tile binning and depth order ----------------------------------------------
@@ -364,6 +435,29 @@ def _tile_rect(u, v, r, width, height):
         return 0, -1, 0, -1
     # whole non-negative numbers here: integer division (a float // is a call to fmod; the
     # four of them cost ~1 ms per 20k Gaussians)
+    return (int(first_x) // TILE, int(last_x) // TILE, int(first_y) // TILE, int(last_y) // TILE)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _ellipse_tiles(u, v, hx, hy, width, height):
+    """(tx0, tx1, ty0, ty1) inclusive tiles holding a pixel of the Gaussian's α ≥ 1/255 box.
+
+    The box is the one the compositing visits (:func:`_splat_rows`,
+    :func:`_splat_lanes`: columns ⌈u − hx⌉…⌊u + hx⌋, rows ⌈v − hy⌉…⌊v + hy⌋).
+    A tile of the 3σ square (:func:`_tile_rect`) outside it would be listed
+    and then skipped by the compositing (no row or lane of it is visited, its
+    gradient row is 0), so binning only the tiles in both gives the same
+    images and gradients with fewer list entries: ~22 % fewer on the
+    benchmark's 20k cloud, more for maps of faint, elongated Gaussians (the 3σ
+    square is drawn round the largest axis at any opacity). tx1 < tx0 if
+    empty (α₀ < 1/255: hx, hy < 0).
+    """
+    first_x = max(math.ceil(u - hx), 0.0)
+    first_y = max(math.ceil(v - hy), 0.0)
+    last_x = min(math.floor(u + hx), width - 1.0)
+    last_y = min(math.floor(v + hy), height - 1.0)
+    if hx < 0.0 or hy < 0.0 or first_x > last_x or first_y > last_y:
+        return 0, -1, 0, -1
     return (int(first_x) // TILE, int(last_x) // TILE, int(first_y) // TILE, int(last_y) // TILE)
 
 
@@ -453,7 +547,15 @@ def bin_tiles(order, rects, tiles_x, tiles_y):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _pack_row(row, u, v, a, b, c, op):
+def _opacity_logs(op):
+    """(2·ln(255·α₀), ln α₀) of the compositing's table (0 and −1e300 where they do not apply)."""
+    level = 2.0 * math.log(op / ALPHA_MIN) if op >= ALPHA_MIN else 0.0
+    lop = math.log(op) if op > 0.0 else -1e300
+    return level, lop
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _pack_row(row, u, v, a, b, c, op, level, lop):
     """Fill a Gaussian's row of the compositing's table (colour and depth are written by the caller).
 
     The per-Gaussian constants of the compositing, computed once per Gaussian
@@ -461,13 +563,12 @@ def _pack_row(row, u, v, a, b, c, op):
     cache lines): 2D mean, conic (a, b, c), α₀ and ln α₀, the level
     2·ln(255·α₀) of the α ≥ 1/255 ellipse dᵀΣ'⁻¹d ≤ level and its half height and
     half width (negative, so no row is visited, when α₀ < 1/255), the row step
-    e^(−c) and column factor e^(−b) of :func:`_start_lanes`.
+    e^(−c) and column factor e^(−b) of :func:`_start_lanes`; ``level`` and ``lop`` are
+    :func:`_opacity_logs` of ``op``.
     """
-    level = 0.0
     hy = -1.0
     hx = -1.0
     if op >= ALPHA_MIN:
-        level = 2.0 * math.log(op / ALPHA_MIN)
         det = a * c - b * b
         hy = math.sqrt(max(level * a / det, 0.0)) + BOX_MARGIN
         hx = math.sqrt(max(level * c / det, 0.0)) + BOX_MARGIN
@@ -477,7 +578,7 @@ def _pack_row(row, u, v, a, b, c, op):
     row[S_B] = b
     row[S_C] = c
     row[S_OP] = op
-    row[S_LOP] = math.log(op) if op > 0.0 else -1e300
+    row[S_LOP] = lop
     row[S_LEVEL] = level
     row[S_HY] = hy
     row[S_HX] = hx
@@ -929,19 +1030,29 @@ def _composite_backward_tile(
         row[9] = s_z
 
 
-@njit(cache=True, error_model="numpy")
-def reduce_intersections(gids, g_isect, n):
+@njit(parallel=True, cache=True, error_model="numpy")
+def reduce_intersections(gids, g_isect, n, n_parts=2):
     """Σ of the intersection rows per Gaussian, in list order (deterministic), (n, N_GRAD).
 
-    Serial: it reads the rows in order and keeps the per-Gaussian sums in cache
-    (~1.4 ms at 20k Gaussians); a parallel version (two fixed halves) cost more
-    wall time than it saved whenever the second core was busy.
+    ``n_parts`` workers each own a contiguous range of Gaussian indices, read the
+    whole (sequential) id list and add only their own Gaussians' rows, in list
+    order, so every Gaussian's sum is formed in the same order as by one serial
+    pass: the same bytes for any ``n_parts``. (Each worker still reads all ids,
+    8 bytes per intersection, but only its share of the 80-byte rows.)
     """
-    out = np.zeros((n, N_GRAD))
-    for k in range(gids.shape[0]):
-        g = gids[k]
-        for c in range(N_GRAD):
-            out[g, c] += g_isect[k, c]
+    out = np.empty((n, N_GRAD))
+    m = gids.shape[0]
+    size = (n + n_parts - 1) // n_parts
+    for part in prange(n_parts):
+        lo, hi = part * size, min(n, (part + 1) * size)
+        for g in range(lo, hi):
+            for c in range(N_GRAD):
+                out[g, c] = 0.0
+        for k in range(m):
+            g = gids[k]
+            if g >= lo and g < hi:
+                for c in range(N_GRAD):
+                    out[g, c] += g_isect[k, c]
     return out
 
 
@@ -952,7 +1063,7 @@ def reduce_intersections(gids, g_isect, n):
 def project_backward(
     means, quats, log_scales, logits, sh, n_coeffs, view, campos,
     fx, fy, width, height, antialiased, radii, g2d, params,
-    g_means, g_quats, g_log_scales, g_logits, g_sh, g_view_rows, g_campos_rows,
+    g_means, g_quats, g_log_scales, g_logits, g_sh, g_view_rows, g_campos_rows, consts,
 ):  # fmt: skip
     """Chain the per-Gaussian 2D gradients ``g2d`` (N, N_GRAD) back to the parameters.
 
@@ -985,7 +1096,7 @@ def project_backward(
                 i, means, quats, log_scales, logits, sh, n_coeffs, view, campos,
                 fx, fy, antialiased, lim_x, lim_y, radii, g2d[i], params,
                 g_means, g_quats, g_log_scales, g_logits, g_sh,
-                g_view_rows[chunk], g_campos_rows[chunk], scratch, basis, g_basis,
+                g_view_rows[chunk], g_campos_rows[chunk], scratch, basis, g_basis, consts,
             )  # fmt: skip
 
 
@@ -1023,7 +1134,7 @@ def _project_one_backward(
     i, means, quats, log_scales, logits, sh, n_coeffs, view, campos,
     fx, fy, antialiased, lim_x, lim_y, radii, g2d, params,
     g_means, g_quats, g_log_scales, g_logits, g_sh, g_view, g_campos,
-    scratch, basis, g_basis,
+    scratch, basis, g_basis, consts,
 ):  # fmt: skip
     """One Gaussian of :func:`project_backward`; adds its pose shares to ``g_view`` (12,)
     and ``g_campos`` (3,)."""
@@ -1048,7 +1159,10 @@ def _project_one_backward(
         t = scratch[3, :2]
         sigma = scratch[4]
         tx, ty, cl_x, cl_y = _jacobian(x, y, z, fx, fy, lim_x, lim_y, jac)
-        c00, c01, c11 = _cov2d(quats, log_scales, i, view, jac, rg, m, t, sigma)
+        # with ``params`` the stages below need R(q) and M: Σ is computed, not read
+        c00, c01, c11 = _cov2d(
+            quats, log_scales, i, view, jac, rg, m, t, sigma, consts if not params else consts[:0]
+        )
         a = c00 + LOW_PASS
         b = c01
         c = c11 + LOW_PASS
@@ -1057,7 +1171,7 @@ def _project_one_backward(
         g_op, g_z = g2d[8], g2d[9]
 
         # opacity: α₀ = sigmoid(o) [· comp]
-        sig = 1.0 / (1.0 + math.exp(-logits[i]))
+        sig = consts[i, C_OP] if consts.shape[0] > i else 1.0 / (1.0 + math.exp(-logits[i]))
         g_sig = g_op
         g_comp = 0.0
         det0 = c00 * c11 - b * b

@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, assert_never, get_args
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -87,6 +88,7 @@ def render(
     background: Tensor | None = None,
     mode: RasterizeMode = "classic",
     backend: RenderBackend = "cpu",
+    constants: np.ndarray | None = None,
 ) -> RenderOutput:
     """Render ``gmap`` seen by ``camera``.
 
@@ -103,6 +105,11 @@ def render(
     backend : {"cpu", "torch", "gsplat"}, default="cpu"
         Implementation (see the module docstring); all give the same outputs and
         gradients (``"gsplat"`` within its own float32 CUDA arithmetic).
+    constants : numpy.ndarray of shape (N, 12), optional
+        :func:`sim.splat._cpu.fixed_map_constants` of ``gmap``, for a map rendered
+        many times unchanged (tracking): the ``"cpu"`` backend reads Σ and the
+        opacity terms from it instead of recomputing them (the same outputs and
+        gradients); the other backends ignore it.
 
     Returns
     -------
@@ -118,7 +125,7 @@ def render(
         case "torch":
             return _render_torch(gmap, camera, bg, mode)
         case "cpu":
-            rgb, depth, alpha, radii = rasterise_cpu(gmap, camera, bg, mode)
+            rgb, depth, alpha, radii = rasterise_cpu(gmap, camera, bg, mode, constants)
             return RenderOutput(rgb=rgb, depth=depth, alpha=alpha, visible=radii > 0, radii=radii)
         case "gsplat":
             from ._gsplat import rasterise_gsplat

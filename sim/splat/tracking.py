@@ -42,6 +42,7 @@ import torch
 from torch import Tensor
 
 from ._camera import Camera
+from ._cpu import fixed_map_constants
 from ._gaussians import GaussianMap
 from ._loss import TrackingTarget, tracking_loss
 from .config import TrackingConfig
@@ -209,6 +210,8 @@ class PoseRefiner:
         # the default backend is left to ``render`` (benchmarks/bench_slam.py swaps the module's
         # ``render`` for one bound to a backend)
         self._render_kw = {} if backend == "cpu" else {"backend": backend}
+        if backend == "cpu":  # the map is fixed for the frame: its Σ and opacity terms once
+            self._render_kw["constants"] = fixed_map_constants(self._map)
         self._target = TrackingTarget.build(
             image, rgb_boundary=cfg.rgb_boundary, dtype=dtype, depth=depth,
             depth_weight=cfg.depth_weight,
