@@ -334,7 +334,8 @@ def project_forward(
     ``splats`` (N, ``N_SPLAT``): one contiguous row per Gaussian (:func:`_pack_row`;
     only the depth column ``S_Z`` is written for a culled Gaussian); ``rects``
     (N, 4) int: the inclusive tile range (tx0, tx1, ty0, ty1) of :func:`_tile_rect`
-    (empty for a culled Gaussian), so the serial binning reads 32 bytes per Gaussian.
+    cut to :func:`_ellipse_tiles` (empty for a culled Gaussian), so the serial
+    binning reads 32 bytes per Gaussian.
     ``consts``: the map's :func:`map_constants` (N rows), or an empty (0, ``N_CONST``)
     array to compute them here.
     """
