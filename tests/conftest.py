@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -11,6 +12,26 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True)
+def _no_root_log_handler_left_behind():
+    """Drop the root stderr handler a command's ``main()`` installs during a test.
+
+    ``cli._common.configure_logging`` (``logging.basicConfig(force=True)``) gives the
+    root logger a ``StreamHandler`` on the ``sys.stderr`` of that moment: inside a
+    test, pytest's capture stream, closed once the test ends. Left in place, every
+    later log record in the same worker fails on it and logging prints a
+    "--- Logging error ---" traceback into whichever test is running then (it once
+    broke the progress-bar test of ``test_run_trial_cli.py``). pytest's own capture
+    handlers are subclasses and are left alone.
+    """
+    root = logging.getLogger()
+    before = set(root.handlers)
+    yield
+    for handler in list(root.handlers):
+        if type(handler) is logging.StreamHandler and handler not in before:
+            root.removeHandler(handler)
 
 #: Real device recordings, kept in the repository (origin and licence of each
 #: file in ``tests/data/real-fnirs/README.md``); ``NIRSFLOW_REAL_FNIRS`` may

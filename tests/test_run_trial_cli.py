@@ -210,7 +210,12 @@ def test_progress_bar_ends_full_with_the_outcome_and_the_label_reads_plainly(
         summary = run_trial(spec, config=TrialConfig(facility=str(fac), timeout_s=timeout_s),
                             out=tmp_path / "t.mcap", progress=True)
     assert summary.complete == (status == "target reached")
-    last = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()[-1]
+    # the bar's last state; a log line may follow it on stderr (a root handler an earlier
+    # command in the same process left behind: cli._common.configure_logging)
+    bars = [ln for ln in capsys.readouterr().err.replace("\r", "\n").splitlines()
+            if ln.count("|") >= 2]
+    assert bars, "no progress bar on stderr"
+    last = bars[-1]
     done, total = last.split("|")[2].split()[0].split("/")
     assert done == total and "100%" in last and status in last, last
     assert any(r.getMessage().startswith("participant 07, run 1: egocentric, delay 0.2 s: ")
