@@ -33,6 +33,7 @@ def _no_root_log_handler_left_behind():
         if type(handler) is logging.StreamHandler and handler not in before:
             root.removeHandler(handler)
 
+
 #: Real device recordings, kept in the repository (origin and licence of each
 #: file in ``tests/data/real-fnirs/README.md``); ``NIRSFLOW_REAL_FNIRS`` may
 #: point to another copy of the same layout.

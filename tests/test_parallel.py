@@ -54,6 +54,8 @@ def test_the_cap_takes_while_another_live_thread_controls_openblas():
     last took control of OpenBLAS's process-wide pool; the cap must still take."""
     if not _openblas_threads():
         pytest.skip("no OpenBLAS loaded")
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("OpenBLAS caps its threads at the cores: needs two")
     original = threadpool_info()
     took, done = threading.Event(), threading.Event()
 
