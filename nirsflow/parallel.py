@@ -49,18 +49,25 @@ def cap_blas(n_threads: int):
     taken over (``OpenBLASController.clear_controlling_thread(force=True)``)
     and it is set again. The cap is meant for the whole worker process.
     """
-    import threadpoolctl
     from threadpoolctl import threadpool_limits
 
     with _CAP_LOCK:
         limiter = threadpool_limits(limits=n_threads)
-        if _blas_above(n_threads):
-            openblas = getattr(threadpoolctl, "OpenBLASController", None)
-            clear = getattr(openblas, "clear_controlling_thread", None)
-            if clear is not None:
-                clear(force=True)
-                limiter = threadpool_limits(limits=n_threads)
+        if _blas_above(n_threads) and release_openblas_control():
+            limiter = threadpool_limits(limits=n_threads)
         return limiter
+
+
+def release_openblas_control() -> bool:
+    """Let any Python thread set OpenBLAS's limit again (threadpoolctl >= 3.8); False before 3.8."""
+    import threadpoolctl
+
+    clear = getattr(getattr(threadpoolctl, "OpenBLASController", None),
+                    "clear_controlling_thread", None)  # fmt: skip
+    if clear is None:
+        return False
+    clear(force=True)
+    return True
 
 
 def limit_blas(n_threads: int) -> None:

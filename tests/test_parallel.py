@@ -7,12 +7,11 @@ import threading
 
 import numpy as np  # noqa: F401  (loads its OpenBLAS, which the cap tests read)
 import pytest
-import threadpoolctl
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from cli.analyse_study import build_parser
 from nirsflow.errors import UserError
-from nirsflow.parallel import cap_blas, executor_for, map_ordered
+from nirsflow.parallel import cap_blas, executor_for, map_ordered, release_openblas_control
 
 
 def _blas_threads(x):
@@ -74,12 +73,9 @@ def test_the_cap_takes_while_another_live_thread_controls_openblas():
     finally:
         done.set()
         t.join(30)
-        openblas = getattr(threadpoolctl, "OpenBLASController", None)
-        if openblas is not None and hasattr(openblas, "clear_controlling_thread"):
-            openblas.clear_controlling_thread(force=True)
+        release_openblas_control()
         threadpool_limits(limits=original)
-        if openblas is not None and hasattr(openblas, "clear_controlling_thread"):
-            openblas.clear_controlling_thread(force=True)
+        release_openblas_control()
 
 
 def test_bad_workers_and_unreachable_scheduler_are_user_errors():

@@ -292,6 +292,14 @@ C_OP, C_LOP, C_LEVEL = 9, 10, 11
 N_CONST = 12
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _alpha0(logits, i, consts):
+    """α₀ = sigmoid(o) of Gaussian ``i``: read from ``consts`` when it holds the map's rows."""
+    if consts.shape[0] > i:
+        return consts[i, C_OP]
+    return 1.0 / (1.0 + math.exp(-logits[i]))
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def map_constants(quats, log_scales, logits):
     """The pose-independent per-Gaussian constants of a fixed map, (N, ``N_CONST``).
@@ -316,7 +324,7 @@ def map_constants(quats, log_scales, logits):
             for a in range(3):
                 for b in range(3):
                     out[i, 3 * a + b] = sigma[a, b]
-            op = 1.0 / (1.0 + math.exp(-logits[i]))
+            op = _alpha0(logits, i, out[:0])
             level, lop = _opacity_logs(op)
             out[i, C_OP] = op
             out[i, C_LOP] = lop
@@ -393,7 +401,7 @@ def _project_one(
             return
         radii[i] = r
         cached = consts.shape[0] > i
-        op = consts[i, C_OP] if cached else 1.0 / (1.0 + math.exp(-logits[i]))
+        op = _alpha0(logits, i, consts)
         if antialiased:
             det0 = c00 * c11 - b * b
             op *= math.sqrt(max(det0 / det, 0.0) + 1e-30)
@@ -1172,7 +1180,7 @@ def _project_one_backward(
         g_op, g_z = g2d[8], g2d[9]
 
         # opacity: α₀ = sigmoid(o) [· comp]
-        sig = consts[i, C_OP] if consts.shape[0] > i else 1.0 / (1.0 + math.exp(-logits[i]))
+        sig = _alpha0(logits, i, consts)
         g_sig = g_op
         g_comp = 0.0
         det0 = c00 * c11 - b * b
